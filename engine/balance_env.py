@@ -1,0 +1,326 @@
+"""The balance task: N environments of the 18-muscle model stepped together in one process.
+
+Per control step (30 Hz) the policy gives target hip, knee and ankle angles; per physics step (600 Hz)
+stable PD turns them into desired torques, the coordinator into excitations, the Hill model into muscle
+tensions, and MuJoCo integrates. The muscle, PD and coordination arithmetic is vectorised over the batch;
+MuJoCo is called per environment with mj_step2 then mj_step1, so that after every physics step the data
+hold the kinematics, Jacobians and sensors of the state just reached.
+
+Observation (28,): x and z of the COMs of pelvis+torso, femur, tibia and foot (right, then left), relative
+to the mean initial position of the two foot COMs (x) and the ground (z), then their world-frame linear
+velocities. The model is planar, so y carries nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from engine.coordination import Coordinator, ExactCoordinator
+from engine.model.compiled import ModelIndex, load_model, model_index, tendon_jacobian_scatter
+from engine.muscles import MuscleParameters, MuscleState, activation_step, muscle_state
+from engine.pd import stable_pd_torques
+from engine.rewards import RewardConfig, reward_terms
+from engine.rsi import InitialStateDistribution, initialise_state
+
+TERMINATION_REASONS = ("none", "fall", "slide", "lift", "nonfinite", "time_limit")
+TARGET_ANKLE = np.radians(5.56)
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines the task; the defaults are the paper's."""
+
+    control_hz: float = 30.0
+    """Policy rate (Hz); the physics rate comes from the model (600 Hz)."""
+    episode_seconds: float = 10.0
+    """Episode length (s); reaching it without a termination is a success."""
+    kp: float = 300.0
+    """Stable-PD stiffness (N m/rad) on hip, knee and ankle."""
+    kv: float = float(np.sqrt(600.0))
+    """Stable-PD damping (N m s/rad)."""
+    symmetric_action: bool = True
+    """Action of 3 (hip, knee, ankle for both legs) instead of 6 (right then left)."""
+    target_posture: tuple[float, float, float] = (0.0, 0.0, float(TARGET_ANKLE))
+    """Target hip, knee, ankle angles (rad) of Eq. 12."""
+    fall_height: float = 0.8
+    """Pelvis height (m) below which the episode ends as a fall."""
+    slide_limit: float = 0.01
+    """Forward/backward displacement (m) of either foot COM that ends the episode as a slide."""
+    lift_limit: float = 0.01
+    """Upward displacement (m) of either foot COM that ends the episode as a lift."""
+    initial_state: InitialStateDistribution = field(default_factory=InitialStateDistribution)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+
+
+class BatchedBalanceEnv:
+    """N balance environments; arrays are (N, ...). Environments that end stay ended until reset."""
+
+    def __init__(
+        self,
+        n_envs: int,
+        config: EnvConfig | None = None,
+        coordinator: Coordinator | None = None,
+        muscles: MuscleParameters | None = None,
+        seed: int | None = None,
+    ):
+        self.config = config or EnvConfig()
+        self.model = load_model("planar")
+        self.index: ModelIndex = model_index(self.model)
+        self.datas = [mujoco.MjData(self.model) for _ in range(n_envs)]
+        self.n_envs = n_envs
+        self.coordinator = coordinator or ExactCoordinator()
+        self.muscles = muscles or MuscleParameters.from_tables()
+        self.dt = float(self.model.opt.timestep)
+        self.substeps = round(1.0 / (self.config.control_hz * self.dt))
+        self.max_control_steps = round(self.config.episode_seconds * self.config.control_hz)
+        self.rng = np.random.default_rng(seed)
+        self.omega = float(np.sqrt(9.80665 / self.upright_com_height()))
+
+        nv, nt = self.model.nv, self.model.ntendon
+        self._scatter = tendon_jacobian_scatter(self.model)
+        self._kp = np.zeros(nv)
+        self._kv = np.zeros(nv)
+        self._kp[self.index.actuated_dofs] = self.config.kp
+        self._kv[self.index.actuated_dofs] = self.config.kv
+        n = n_envs
+        self.sensors = np.zeros((n, self.model.nsensordata))
+        self.ten_J = np.zeros((n, self._scatter.size))
+        self.mass = np.zeros((n, nv, nv))
+        self.bias = np.zeros((n, nv))
+        self.constraint = np.zeros((n, nv))
+        self.qpos = np.zeros((n, self.model.nq))
+        self.qvel = np.zeros((n, nv))
+        self.activation = np.zeros((n, nt))
+        self.excitation = np.zeros((n, nt))
+        self.force = np.zeros((n, nt))
+        self.desired_torque = np.zeros((n, 6))
+        self.muscle_torque = np.zeros((n, 6))
+        self.fresh = np.ones(n, dtype=bool)  # first physics step after reset: activation := excitation
+        self.alive = np.zeros(n, dtype=bool)
+        self.reason = np.zeros(n, dtype=int)
+        self.control_step = np.zeros(n, dtype=int)
+        self.foot_start = np.zeros((n, 2, 3))
+        self.origin_x = np.zeros(n)
+        self.initial_ankle = np.zeros((n, 2))  # angle, velocity
+        self.end_time = np.zeros(n)
+        self.target = np.zeros((n, nv))
+
+    # ----------------------------------------------------------------------------------- set-up
+    def upright_com_height(self) -> float:
+        d = mujoco.MjData(self.model)
+        mujoco.mj_resetDataKeyframe(self.model, d, self.model.key("upright").id)
+        mujoco.mj_forward(self.model, d)
+        return float(d.subtree_com[self.model.body("pelvis").id][2])
+
+    @property
+    def action_dim(self) -> int:
+        return 3 if self.config.symmetric_action else 6
+
+    @property
+    def observation_dim(self) -> int:
+        return 28
+
+    def action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Joint ranges (rad) of the action's joints."""
+        r = self.model.jnt_range[[self.model.dof_jntid[i] for i in self.index.actuated_dofs]]
+        return (r[:3, 0], r[:3, 1]) if self.config.symmetric_action else (r[:, 0], r[:, 1])
+
+    def reset(
+        self,
+        mask: np.ndarray | None = None,
+        initial_ankle: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Reset the environments in `mask` (all by default) by Algorithm 1; returns all observations.
+
+        initial_ankle (k, 2) gives (angle, velocity) per reset environment instead of sampling them.
+        """
+        mask = np.ones(self.n_envs, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+        ids = np.flatnonzero(mask)
+        if initial_ankle is None:
+            angle, velocity = self.config.initial_state.sample(self.rng, ids.size)
+        else:
+            angle, velocity = np.asarray(initial_ankle, dtype=float).reshape(-1, 2).T
+        for k, i in enumerate(ids):
+            d = self.datas[i]
+            initialise_state(self.model, d, self.index, float(angle[k]), float(velocity[k]))
+            mujoco.mj_step1(self.model, d)
+            self._read(i)
+        self.initial_ankle[ids] = np.stack([angle, velocity], axis=-1)
+        self.foot_start[ids] = self._foot_positions(ids)
+        self.origin_x[ids] = self.foot_start[ids, :, 0].mean(axis=1)
+        self.activation[ids] = 0.0
+        self.fresh[ids] = True
+        self.alive[ids] = True
+        self.reason[ids] = 0
+        self.control_step[ids] = 0
+        self.end_time[ids] = 0.0
+        self.coordinator.reset(mask)
+        return self.observation()
+
+    # ----------------------------------------------------------------------------------- stepping
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """One control step for every live environment: action (N, 3 or 6) target angles (rad).
+
+        Returns obs (N, 28), reward (N,), terminated (N,), truncated (N,) and info with the reward terms,
+        `reason` (N,) codes into TERMINATION_REASONS and `time` (N,). Ended environments return zeros.
+        """
+        live = self.alive.copy()
+        action = np.asarray(action, dtype=float).reshape(self.n_envs, -1)
+        full = np.concatenate([action, action], axis=1) if self.config.symmetric_action else action
+        self.target[:] = 0.0
+        self.target[:, self.index.actuated_dofs] = full
+        for _ in range(self.substeps):
+            ids = np.flatnonzero(self.alive)
+            if ids.size == 0:
+                break
+            self._physics_step(ids)
+        # Terminations are checked at the control rate: a fall, slide or lift is decided by the state
+        # reached at the end of the control interval, a non-finite number at once.
+        self._check_termination(np.flatnonzero(self.alive))
+        self.control_step[live] += 1
+        ended = live & ~self.alive
+        truncated = live & self.alive & (self.control_step >= self.max_control_steps)
+        self.reason[truncated] = TERMINATION_REASONS.index("time_limit")
+        self.end_time[truncated] = self.control_step[truncated] / self.config.control_hz
+        self.alive &= ~truncated
+        terms = reward_terms(self.config.reward, self._reward_inputs())
+        reward = np.where(live, terms.pop("total"), 0.0)
+        info = {name: np.where(live, value, 0.0) for name, value in terms.items()}
+        info["reason"] = self.reason.copy()
+        info["time"] = np.where(self.alive, self.control_step / self.config.control_hz, self.end_time)
+        return self.observation(), reward, ended, truncated, info
+
+    def _physics_step(self, ids: np.ndarray) -> None:
+        m, ix = self.model, self.index
+        state, moment = self.muscle_matrices(ids)
+        A = moment * state.gain[:, None, :]
+        b = np.einsum("kij,kj->ki", moment, state.passive)
+        tau = stable_pd_torques(
+            self.mass[ids],
+            self.bias[ids],
+            self.constraint[ids],
+            self.qpos[ids],
+            self.qvel[ids],
+            self.target[ids],
+            self._kp,
+            self._kv,
+            self.dt,
+        )
+        tau = tau[:, ix.actuated_dofs]
+        u = _excitations_for(self.coordinator, A, b, tau, ids, self.n_envs)
+        a = np.where(self.fresh[ids, None], u, self.activation[ids])
+        force = state.force(a)
+        self.fresh[ids] = False
+        self.desired_torque[ids] = tau
+        self.muscle_torque[ids] = np.einsum("kij,kj->ki", moment, force)
+        self.excitation[ids] = u
+        self.force[ids] = force
+        self.activation[ids] = activation_step(self.muscles, a, u, self.dt)
+        broken = ~np.isfinite(force).all(axis=1)
+        if broken.any():
+            force[broken] = 0.0
+            self._end(ids[broken], TERMINATION_REASONS.index("nonfinite"))
+        for k, i in enumerate(ids):
+            if broken[k]:
+                continue
+            d = self.datas[i]
+            d.ctrl[:] = force[k]
+            mujoco.mj_step2(m, d)
+            mujoco.mj_step1(m, d)
+            self._read(i)
+
+    def muscle_matrices(self, ids: np.ndarray) -> tuple[MuscleState, np.ndarray]:
+        """Eq. 5 terms per muscle and the joint-space moment matrix J_M^T = -dL/dq^T on the actuated dofs.
+
+        Returns the MuscleState (gain dF/da and passive F(0), (k, 18)) and the moment matrix (k, 6, 18), so
+        that Eq. 6 is A = moment * gain (J_M^T dF/da) and b = moment @ passive (J_M^T F(0)).
+        """
+        m, ix = self.model, self.index
+        state = muscle_state(self.muscles, self.sensors[ids, ix.sensor_length], self.sensors[ids, ix.sensor_velocity])
+        dense = np.zeros((ids.size, m.ntendon * m.nv))
+        dense[:, self._scatter] = self.ten_J[ids]
+        moment = -dense.reshape(ids.size, m.ntendon, m.nv).transpose(0, 2, 1)[:, ix.actuated_dofs, :]
+        return state, moment
+
+    def _read(self, i: int) -> None:
+        d = self.datas[i]
+        self.sensors[i] = d.sensordata
+        self.ten_J[i] = d.ten_J
+        mujoco.mj_fullM(self.model, d, self.mass[i])
+        self.bias[i] = d.qfrc_bias
+        self.constraint[i] = d.qfrc_constraint
+        self.qpos[i] = d.qpos
+        self.qvel[i] = d.qvel
+
+    def _foot_positions(self, ids: np.ndarray) -> np.ndarray:
+        rows = self.index.sensor_body_pos[[3, 6]]  # foot_r, foot_l
+        return self.sensors[ids][:, rows]
+
+    def _check_termination(self, ids: np.ndarray) -> None:
+        c = self.config
+        feet = self._foot_positions(ids) - self.foot_start[ids]
+        finite = np.isfinite(self.sensors[ids]).all(axis=1) & np.isfinite(self.qvel[ids]).all(axis=1)
+        fall = self.qpos[ids, self.index.pelvis_height_qpos] < c.fall_height
+        slide = np.abs(feet[:, :, 0]).max(axis=1) > c.slide_limit
+        lift = feet[:, :, 2].max(axis=1) > c.lift_limit
+        reason = np.select([~finite, fall, slide, lift], [4, 1, 2, 3], 0)
+        for code in np.unique(reason[reason > 0]):
+            self._end(ids[reason == code], int(code))
+
+    def _end(self, ids: np.ndarray, reason: int) -> None:
+        self.reason[ids] = reason
+        self.alive[ids] = False
+        self.end_time[ids] = [self.datas[i].time for i in ids]
+
+    # ----------------------------------------------------------------------------------- read-outs
+    def observation(self) -> np.ndarray:
+        ix = self.index
+        pos = self.sensors[:, ix.sensor_body_pos][:, :, [0, 2]].copy()  # (N, 7, 2)
+        pos[:, :, 0] -= self.origin_x[:, None]
+        vel = self.sensors[:, ix.sensor_body_vel][:, :, [0, 2]]
+        obs = np.concatenate([pos.reshape(self.n_envs, -1), vel.reshape(self.n_envs, -1)], axis=1)
+        return np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
+
+    def com_state(self) -> np.ndarray:
+        """(N, 2): COM x relative to the mean ankle... see `com_relative_x`, and COM x velocity."""
+        ix = self.index
+        return np.stack(
+            [self.sensors[:, ix.sensor_com_pos.start] - self.ankle_x(), self.sensors[:, ix.sensor_com_vel.start]],
+            axis=1,
+        )
+
+    def ankle_x(self) -> np.ndarray:
+        """Mean x of the two ankle joints (N,)."""
+        return np.array([np.mean([d.xpos[b][0] for b in self.index.foot_bodies]) for d in self.datas])
+
+    def joint_angles(self) -> np.ndarray:
+        """(N, 7): pelvis tilt, then hip, knee, ankle right and left (rad)."""
+        return np.concatenate([self.qpos[:, [self.index.pelvis_tilt_qpos]], self.qpos[:, self.index.actuated_qpos]], 1)
+
+    def _reward_inputs(self) -> dict[str, np.ndarray]:
+        ix = self.index
+        foot_x = self._foot_positions(np.arange(self.n_envs))[:, :, 0].mean(axis=1)
+        return {
+            "joint_error": self.qpos[:, ix.actuated_qpos] - np.tile(self.config.target_posture, 2),
+            "torque": self.muscle_torque,
+            "head_minus_pelvis_x": self.sensors[:, ix.sensor_head.start] - self.qpos[:, 0],
+            "xcom_error": self.sensors[:, ix.sensor_com_pos.start]
+            + self.sensors[:, ix.sensor_com_vel.start] / self.omega
+            - foot_x,
+        }
+
+
+def _excitations_for(
+    coordinator: Coordinator, A: np.ndarray, b: np.ndarray, tau: np.ndarray, ids: np.ndarray, n: int
+) -> np.ndarray:
+    """Run the coordinator on the full batch shape so that per-environment warm starts line up."""
+    if ids.size == n:
+        return coordinator.excitations(A, b, tau)
+    fullA = np.zeros((n, *A.shape[1:]))
+    fullb = np.zeros((n, b.shape[1]))
+    fullt = np.zeros((n, tau.shape[1]))
+    fullA[ids], fullb[ids], fullt[ids] = A, b, tau
+    return coordinator.excitations(fullA, fullb, fullt)[ids]

@@ -1,0 +1,126 @@
+"""`balance`: one command line for the engine (and, later, the service)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def _print(payload: object, as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(payload, indent=2))
+    elif isinstance(payload, dict):
+        for k, v in payload.items():
+            print(f"{k}: {v}")
+    else:
+        print(payload)
+
+
+def cmd_model_build(args: argparse.Namespace) -> int:
+    from engine.model.compiled import write_model_files
+
+    for path in write_model_files():
+        print(f"wrote {path}")
+    return 0
+
+
+def cmd_model_report(args: argparse.Namespace) -> int:
+    from engine.model.report import model_report
+
+    _print(model_report(), args.json)
+    return 0
+
+
+def cmd_model_moment_arms(args: argparse.Namespace) -> int:
+    from engine.model.report import moment_arm_rows, read_poses
+
+    rows = moment_arm_rows(read_poses(Path(args.poses)))
+    if args.json:
+        print(json.dumps(rows))
+    else:
+        import csv
+
+        w = csv.DictWriter(sys.stdout, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    return 0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from engine.balance_env import EnvConfig
+    from engine.coordination import ExactCoordinator
+    from engine.simulate import run_trial, write_trial
+
+    config = replace(EnvConfig(), kp=args.kp)
+    trial = run_trial(np.radians(args.ankle_deg), np.radians(args.ankle_vel), args.seconds, ExactCoordinator(), config)
+    paths = write_trial(trial, Path(args.out))
+    _print({"reason": trial.reason, "end_time_s": trial.end_time, **{k: str(v) for k, v in paths.items()}}, args.json)
+    return 0
+
+
+def cmd_bench_sim(args: argparse.Namespace) -> int:
+    from engine.bench import bench_sim
+
+    _print(bench_sim(args.envs, args.seconds, args.coordinator), args.json)
+    return 0
+
+
+def _range_checked(lo: float, hi: float, name: str):
+    def parse(text: str) -> float:
+        value = float(text)
+        if not np.isfinite(value) or not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"{name} must be a finite number in [{lo}, {hi}], got {text}")
+        return value
+
+    return parse
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="balance", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    model = sub.add_parser("model", help="the MuJoCo model").add_subparsers(dest="model_command", required=True)
+    model.add_parser("build", help="regenerate models/*.xml from the parameter tables").set_defaults(fn=cmd_model_build)
+    rep = model.add_parser("report", help="mass, COM, contact points, knee choice")
+    rep.add_argument("--json", action="store_true")
+    rep.set_defaults(fn=cmd_model_report)
+    ma = model.add_parser("moment-arms", help="MTU lengths and moment arms (OpenSim signs) on given poses")
+    ma.add_argument("--poses", required=True, help="CSV with hip_flexion_r_deg, knee_angle_r_deg, ankle_angle_r_deg")
+    ma.add_argument("--json", action="store_true")
+    ma.set_defaults(fn=cmd_model_moment_arms)
+
+    sim = sub.add_parser("simulate", help="one trial holding the target posture, written as CSV and HTML")
+    sim.add_argument("--ankle-deg", type=_range_checked(-40, 40, "--ankle-deg"), required=True)
+    sim.add_argument(
+        "--ankle-vel", type=_range_checked(-200, 200, "--ankle-vel"), default=0.0, help="initial ankle velocity (deg/s)"
+    )
+    sim.add_argument("--seconds", type=_range_checked(0.05, 60, "--seconds"), default=10.0)
+    sim.add_argument("--coordinator", choices=["exact"], default="exact")
+    sim.add_argument("--kp", type=_range_checked(0, 10000, "--kp"), default=300.0, help="PD stiffness (N m/rad)")
+    sim.add_argument("--out", required=True)
+    sim.add_argument("--json", action="store_true")
+    sim.set_defaults(fn=cmd_simulate)
+
+    bench = sub.add_parser("bench", help="benchmarks").add_subparsers(dest="bench_command", required=True)
+    bs = bench.add_parser("sim", help="physics throughput, open and closed loop, one and two cores")
+    bs.add_argument("--envs", type=int, default=64)
+    bs.add_argument("--seconds", type=float, default=5.0)
+    bs.add_argument("--coordinator", choices=["mcn", "exact"], default="mcn")
+    bs.add_argument("--json", action="store_true")
+    bs.set_defaults(fn=cmd_bench_sim)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    return args.fn(args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,143 @@
+"""Muscle coordination: desired joint torques -> muscle excitations, at every physics step.
+
+Every coordinator minimises (or, for the network, approximates) Eq. 7,
+    || (tau_d - (A a + b)) / torque_scale ||^2 + w_reg ||a||^2,  a in [0, 1]^18,
+where A = J_M^T dF/da (6 x 18) and b = J_M^T F(0) (6,) are Eq. 6's matrices restricted to the actuated
+joints. torque_scale = 100 N m and w_reg = 0.01 follow MASS's muscle loss.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+import torch
+from scipy.optimize import lsq_linear
+from torch import nn
+
+TORQUE_SCALE = 100.0
+W_REG = 0.01
+
+
+class Coordinator(Protocol):
+    def excitations(self, A: np.ndarray, b: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """A (N, 6, 18), b (N, 6), tau (N, 6) -> excitations (N, 18) in [0, 1]."""
+        ...
+
+    def reset(self, mask: np.ndarray) -> None:
+        """Forget any per-environment state for the environments where mask (N,) is true."""
+        ...
+
+
+def coordination_objective(
+    A: np.ndarray,
+    b: np.ndarray,
+    tau: np.ndarray,
+    a: np.ndarray,
+    torque_scale: float = TORQUE_SCALE,
+    w_reg: float = W_REG,
+) -> np.ndarray:
+    """Eq. 7 per environment (N,)."""
+    residual = (tau - np.einsum("nij,nj->ni", A, a) - b) / torque_scale
+    return np.sum(residual**2, axis=-1) + w_reg * np.sum(a**2, axis=-1)
+
+
+def solve_box_qp(
+    H: np.ndarray, g: np.ndarray, warm: np.ndarray | None = None, max_iter: int = 25
+) -> tuple[np.ndarray, np.ndarray]:
+    """min 1/2 x'Hx + g'x over x in [0, 1]^n for a batch: H (N, n, n) positive definite, g (N, n).
+
+    Active-set iteration (primal-dual active set): fix the variables the current guess puts on a bound,
+    solve the rest exactly, free the bound ones whose gradient points inwards, repeat until the sets stop
+    changing; warm-started from `warm` (N, n), usually the previous step's solution, it takes one or two
+    rounds. Returns the solution and a (N,) flag of the environments that did not settle in max_iter.
+    """
+    n = g.shape[-1]
+    x = np.clip(warm, 0.0, 1.0) if warm is not None else np.full(g.shape, 0.5)
+    at_lo, at_hi = x <= 0.0, x >= 1.0
+    eye = np.eye(n, dtype=bool)
+    unsettled = np.ones(g.shape[0], dtype=bool)
+    for _ in range(max_iter):
+        free = ~(at_lo | at_hi)
+        bound_value = at_hi.astype(float)
+        both_free = free[:, :, None] & free[:, None, :]
+        K = np.where(both_free, H, 0.0) + np.where(eye & ~free[:, :, None], 1.0, 0.0)
+        rhs = np.where(free, -(g + np.einsum("nij,nj->ni", H, bound_value)), bound_value)
+        x = np.linalg.solve(K, rhs[..., None])[..., 0]
+        grad = np.einsum("nij,nj->ni", H, x) + g
+        new_lo = (free & (x < 0.0)) | (at_lo & (grad > 0.0))
+        new_hi = (free & (x > 1.0)) | (at_hi & (grad < 0.0))
+        unsettled = np.any(new_lo != at_lo, axis=-1) | np.any(new_hi != at_hi, axis=-1)
+        at_lo, at_hi = new_lo, new_hi
+        if not unsettled.any():
+            break
+    return np.clip(x, 0.0, 1.0), unsettled
+
+
+@dataclass
+class ExactCoordinator:
+    """Eq. 7 solved exactly at every step: the oracle for the learned MCN."""
+
+    torque_scale: float = TORQUE_SCALE
+    w_reg: float = W_REG
+    fallbacks: int = 0  # environments that needed scipy's bounded least squares
+    _warm: np.ndarray | None = field(default=None, repr=False)
+
+    def excitations(self, A: np.ndarray, b: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        As = A / self.torque_scale
+        rs = (tau - b) / self.torque_scale
+        n = A.shape[-1]
+        H = np.einsum("nki,nkj->nij", As, As) + self.w_reg * np.eye(n)
+        g = -np.einsum("nki,nk->ni", As, rs)
+        warm = self._warm if self._warm is not None and self._warm.shape == g.shape else None
+        a, unsettled = solve_box_qp(H, g, warm)
+        for i in np.flatnonzero(unsettled):
+            self.fallbacks += 1
+            stacked = np.vstack([As[i], np.sqrt(self.w_reg) * np.eye(n)])
+            target = np.concatenate([rs[i], np.zeros(n)])
+            a[i] = np.clip(lsq_linear(stacked, target, bounds=(0.0, 1.0), method="bvls").x, 0.0, 1.0)
+        self._warm = a
+        return a
+
+    def reset(self, mask: np.ndarray) -> None:
+        if self._warm is not None and mask.shape[0] == self._warm.shape[0]:
+            self._warm[mask] = 0.0
+
+
+def coordinator_features(A: np.ndarray, b: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """MCN input (N, 6*18 + 6 + 6): A, b and tau, each divided by the torque scale (as MASS does)."""
+    n = A.shape[0]
+    return np.concatenate([A.reshape(n, -1), b, tau], axis=-1) / TORQUE_SCALE
+
+
+class MuscleCoordinationNet(nn.Module):
+    """The MCN: 512-256-256 MLP, LeakyReLU hidden layers, tanh then ReLU output so a is in [0, 1]."""
+
+    def __init__(self, n_inputs: int = 6 * 18 + 12, n_muscles: int = 18, hidden: tuple[int, ...] = (512, 256, 256)):
+        super().__init__()
+        layers: list[nn.Module] = []
+        width = n_inputs
+        for h in hidden:
+            layers += [nn.Linear(width, h), nn.LeakyReLU(0.2)]
+            width = h
+        layers.append(nn.Linear(width, n_muscles))
+        self.body = nn.Sequential(*layers)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.relu(torch.tanh(self.body(x)))
+
+
+@dataclass
+class NetworkCoordinator:
+    """A coordinator backed by an MCN, evaluated batched at every physics step."""
+
+    net: MuscleCoordinationNet
+
+    def excitations(self, A: np.ndarray, b: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        x = torch.from_numpy(coordinator_features(A, b, tau).astype(np.float32))
+        with torch.inference_mode():
+            return self.net(x).numpy().astype(float)
+
+    def reset(self, mask: np.ndarray) -> None:
+        pass

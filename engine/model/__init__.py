@@ -1,0 +1,1 @@
+"""The musculoskeletal model: OpenSim tables, reference kinematics, MJCF generation, compiled model."""

@@ -1,0 +1,114 @@
+"""The committed MJCF files, loaded, with the index maps the rest of the engine uses."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from engine.model.mjcf import ModelOptions, PelvisJoint, build_mjcf
+from engine.model.tables import MODELS_DIR
+
+SIDES = ("r", "l")
+LEG_JOINTS = ("hip_flexion", "knee_angle", "ankle_angle")
+MUSCLE_NAMES = ("hamstrings", "bifemsh", "glut_max", "iliopsoas", "rect_fem", "vasti", "gastroc", "soleus", "tib_ant")
+
+
+def model_path(pelvis_joint: PelvisJoint = "planar") -> Path:
+    return MODELS_DIR / f"gait2d_{pelvis_joint}.xml"
+
+
+def write_model_files() -> list[Path]:
+    """Regenerate every committed MJCF variant; returns the paths written."""
+    paths = []
+    for variant in ("planar", "free"):
+        path = model_path(variant)  # type: ignore[arg-type]
+        path.write_text(build_mjcf(ModelOptions(pelvis_joint=variant)))  # type: ignore[arg-type]
+        paths.append(path)
+    return paths
+
+
+@cache
+def _xml(pelvis_joint: PelvisJoint) -> str:
+    return model_path(pelvis_joint).read_text()
+
+
+def load_model(pelvis_joint: PelvisJoint = "planar") -> mujoco.MjModel:
+    """A fresh MjModel (callers may change it) from the committed file."""
+    return mujoco.MjModel.from_xml_string(_xml(pelvis_joint))
+
+
+@dataclass(frozen=True)
+class ModelIndex:
+    """Where things live in qpos, qvel, tendons and sensordata of a compiled model."""
+
+    n_dof: int
+    actuated_dofs: np.ndarray  # (6,) dof indices of hip, knee, ankle: right then left
+    actuated_qpos: np.ndarray  # (6,) qpos indices of the same joints
+    muscle_names: tuple[str, ...]  # (18,) right side first, as the tendons are ordered
+    sensor_length: slice
+    sensor_velocity: slice
+    sensor_com_pos: slice
+    sensor_com_vel: slice
+    sensor_body_pos: np.ndarray  # (7, 3) sensordata indices: pelvis, femur/tibia/foot r, then l
+    sensor_body_vel: np.ndarray  # (7, 3)
+    sensor_head: slice
+    foot_bodies: tuple[int, int]
+    pelvis_height_qpos: int
+    pelvis_tilt_qpos: int | None
+
+    @property
+    def n_muscles(self) -> int:
+        return len(self.muscle_names)
+
+
+def _sensor_slice(m: mujoco.MjModel, name: str) -> slice:
+    s = m.sensor(name)
+    return slice(int(s.adr[0]), int(s.adr[0] + s.dim[0]))
+
+
+def model_index(m: mujoco.MjModel) -> ModelIndex:
+    joints = [f"{j}_{s}" for s in SIDES for j in LEG_JOINTS]
+    muscles = tuple(f"{mu}_{s}" for s in SIDES for mu in MUSCLE_NAMES)
+    if tuple(m.tendon(i).name for i in range(m.ntendon)) != muscles:
+        raise ValueError("tendon order differs from the expected muscle order")
+    bodies = ["pelvis"] + [f"{b}_{s}" for s in SIDES for b in ("femur", "tibia", "foot")]
+    first, last = m.sensor(f"len/{muscles[0]}").adr[0], m.sensor(f"len/{muscles[-1]}").adr[0]
+    vfirst = m.sensor(f"vel/{muscles[0]}").adr[0]
+    planar = m.joint(0).type != mujoco.mjtJoint.mjJNT_FREE
+    return ModelIndex(
+        n_dof=m.nv,
+        actuated_dofs=np.array([m.joint(j).dofadr[0] for j in joints]),
+        actuated_qpos=np.array([m.joint(j).qposadr[0] for j in joints]),
+        muscle_names=muscles,
+        sensor_length=slice(int(first), int(last + 1)),
+        sensor_velocity=slice(int(vfirst), int(vfirst + len(muscles))),
+        sensor_com_pos=_sensor_slice(m, "com_pos"),
+        sensor_com_vel=_sensor_slice(m, "com_vel"),
+        sensor_body_pos=np.array([np.arange(3) + m.sensor(f"pos/{b}").adr[0] for b in bodies]),
+        sensor_body_vel=np.array([np.arange(3) + m.sensor(f"vel/{b}").adr[0] for b in bodies]),
+        sensor_head=_sensor_slice(m, "pos/head"),
+        foot_bodies=(m.body("foot_r").id, m.body("foot_l").id),
+        pelvis_height_qpos=1 if planar else 2,
+        pelvis_tilt_qpos=2 if planar else None,
+    )
+
+
+def tendon_jacobian_scatter(m: mujoco.MjModel) -> np.ndarray:
+    """Flat indices (nnz,) of `data.ten_J`'s sparse entries in a dense (ntendon, nv) matrix.
+
+    MuJoCo 4 stores the tendon Jacobian row-sparse with a structure fixed at compile time, so a
+    dense copy is one scatter: dense.reshape(-1)[scatter] = data.ten_J.
+    """
+    rows = np.repeat(np.arange(m.ntendon), m.ten_J_rownnz)
+    return rows * m.nv + m.ten_J_colind[: rows.size]
+
+
+def dense_tendon_jacobian(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
+    """dL/dq of every tendon, (ntendon, nv), for the positions last computed in `d`."""
+    dense = np.zeros(m.ntendon * m.nv)
+    dense[tendon_jacobian_scatter(m)] = d.ten_J
+    return dense.reshape(m.ntendon, m.nv)

@@ -1,0 +1,107 @@
+"""One trial from a chosen initial ankle state, written out as time series (CSV) and a Plotly page."""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import plotly.graph_objects as go
+from plotly.subplots import make_subplots
+
+from engine.balance_env import TERMINATION_REASONS, BatchedBalanceEnv, EnvConfig
+from engine.coordination import Coordinator, ExactCoordinator
+
+JOINT_COLUMNS = ("pelvis_tilt", "hip_r", "knee_r", "ankle_r", "hip_l", "knee_l", "ankle_l")
+
+
+@dataclass(frozen=True)
+class Trial:
+    time: np.ndarray  # (T,) s, one row per control step, the initial state first
+    com: np.ndarray  # (T, 2) COM x relative to the mean ankle (m), COM x velocity (m/s)
+    joints: np.ndarray  # (T, 7) rad, JOINT_COLUMNS
+    activations: np.ndarray  # (T, 18)
+    muscle_names: tuple[str, ...]
+    reason: str
+    end_time: float
+
+
+def run_trial(
+    ankle_angle: float,
+    ankle_velocity: float,
+    seconds: float,
+    coordinator: Coordinator | None = None,
+    config: EnvConfig | None = None,
+) -> Trial:
+    """Hold the target posture with stable PD (no policy) from the given initial ankle state."""
+    cfg = replace(config or EnvConfig(), episode_seconds=seconds)
+    env = BatchedBalanceEnv(1, cfg, coordinator or ExactCoordinator())
+    env.reset(initial_ankle=np.array([[ankle_angle, ankle_velocity]]))
+    target = np.array([cfg.target_posture if cfg.symmetric_action else cfg.target_posture * 2])
+    rows = [(0.0, env.com_state()[0], env.joint_angles()[0], env.activation[0].copy())]
+    while env.alive[0]:
+        _, _, _, _, info = env.step(target)
+        rows.append((float(info["time"][0]), env.com_state()[0], env.joint_angles()[0], env.activation[0].copy()))
+    return Trial(
+        time=np.array([r[0] for r in rows]),
+        com=np.array([r[1] for r in rows]),
+        joints=np.array([r[2] for r in rows]),
+        activations=np.array([r[3] for r in rows]),
+        muscle_names=env.index.muscle_names,
+        reason=TERMINATION_REASONS[int(env.reason[0])],
+        end_time=float(env.end_time[0]),
+    )
+
+
+def write_trial(trial: Trial, out: Path) -> dict[str, Path]:
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {
+        "com": out / "com.csv",
+        "joints": out / "joints.csv",
+        "activations": out / "activations.csv",
+        "html": out / "trial.html",
+    }
+    _write_csv(paths["com"], ["time_s", "com_x_m", "com_v_m_s"], trial.time, trial.com)
+    _write_csv(paths["joints"], ["time_s", *(f"{j}_deg" for j in JOINT_COLUMNS)], trial.time, np.degrees(trial.joints))
+    _write_csv(paths["activations"], ["time_s", *trial.muscle_names], trial.time, trial.activations)
+    paths["html"].write_text(trial_figure(trial).to_html(include_plotlyjs=True, full_html=True))
+    return paths
+
+
+def _write_csv(path: Path, header: list[str], time: np.ndarray, values: np.ndarray) -> None:
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        for t, row in zip(time, values, strict=True):
+            w.writerow([f"{t:.5f}", *(f"{v:.6g}" for v in row)])
+
+
+def trial_figure(trial: Trial) -> go.Figure:
+    fig = make_subplots(
+        rows=2,
+        cols=2,
+        subplot_titles=(
+            "COM state (x relative to the ankle, velocity)",
+            "COM against time",
+            "Joint angles",
+            "Muscle activations",
+        ),
+    )
+    fig.add_trace(
+        go.Scatter(x=trial.com[:, 0], y=trial.com[:, 1], mode="lines+markers", name="COM state", marker={"size": 3}),
+        row=1,
+        col=1,
+    )
+    fig.add_trace(go.Scatter(x=trial.time, y=trial.com[:, 0], name="COM x (m)"), row=1, col=2)
+    fig.add_trace(go.Scatter(x=trial.time, y=trial.com[:, 1], name="COM v (m/s)"), row=1, col=2)
+    for k, name in enumerate(JOINT_COLUMNS):
+        fig.add_trace(go.Scatter(x=trial.time, y=np.degrees(trial.joints[:, k]), name=f"{name} (deg)"), row=2, col=1)
+    for k, name in enumerate(trial.muscle_names):
+        fig.add_trace(go.Scatter(x=trial.time, y=trial.activations[:, k], name=name), row=2, col=2)
+    fig.update_xaxes(title_text="COM x (m)", row=1, col=1)
+    fig.update_yaxes(title_text="COM v (m/s)", row=1, col=1)
+    for r, c in ((1, 2), (2, 1), (2, 2)):
+        fig.update_xaxes(title_text="time (s)", row=r, col=c)
+    fig.update_layout(title=f"Trial: {trial.reason} at {trial.end_time:.2f} s", height=800)
+    return fig

@@ -1,0 +1,157 @@
+"""The balance environment: Eq. 5-6 matrices, coordinator, Algorithm 1, terminations, gymnasium."""
+
+import mujoco
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from scipy.optimize import lsq_linear
+
+from engine.balance_env import TERMINATION_REASONS, BatchedBalanceEnv
+from engine.coordination import ExactCoordinator, coordination_objective
+from engine.gym_env import BalanceEnv
+from engine.rsi import InitialStateDistribution, initialise_state
+
+
+def test_eq5_6_matrices_match_finite_differences_of_simulated_torques():
+    env = BatchedBalanceEnv(1, seed=0)
+    env.reset(initial_ankle=np.array([[0.08, -0.2]]))
+    env.step(np.array([[0.05, -0.1, 0.1]]))
+    state, moment = env.muscle_matrices(np.array([0]))
+    A = moment * state.gain[:, None, :]
+    b = np.einsum("kij,kj->ki", moment, state.passive)
+    m, d = env.model, env.datas[0]
+    probe = mujoco.MjData(m)
+
+    def actuated_torque(a: np.ndarray) -> np.ndarray:
+        mujoco.mj_setState(m, probe, _state(m, d), mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        probe.ctrl[:] = state.force(a[None])[0]
+        mujoco.mj_forward(m, probe)
+        return probe.qfrc_actuator[env.index.actuated_dofs].copy()
+
+    a0 = np.full(18, 0.3)
+    assert actuated_torque(a0) == pytest.approx(A[0] @ a0 + b[0], rel=1e-6, abs=1e-6)
+    assert actuated_torque(np.zeros(18)) == pytest.approx(b[0], abs=1e-6)
+    h = 1e-3
+    for k in (0, 5, 7, 13):
+        e = np.zeros(18)
+        e[k] = h
+        column = (actuated_torque(a0 + e) - actuated_torque(a0 - e)) / (2 * h)
+        assert column == pytest.approx(A[0, :, k], rel=1e-5, abs=1e-6)
+    assert np.abs(A[0]).max() > 10.0  # muscles do produce torque
+
+
+def _state(m, d):
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    s = np.zeros(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, s, spec)
+    return s
+
+
+def test_exact_coordinator_matches_scipy_bounded_least_squares(rng):
+    A = rng.normal(0, 150, (16, 6, 18))
+    b = rng.normal(0, 20, (16, 6))
+    tau = rng.normal(0, 100, (16, 6))
+    a = ExactCoordinator().excitations(A, b, tau)
+    assert np.all((a >= 0) & (a <= 1))
+    for i in range(16):
+        ref = lsq_linear(
+            np.vstack([A[i] / 100, 0.1 * np.eye(18)]),
+            np.concatenate([(tau[i] - b[i]) / 100, np.zeros(18)]),
+            bounds=(0, 1),
+        ).x
+        obj = coordination_objective(A[i : i + 1], b[i : i + 1], tau[i : i + 1], a[i : i + 1])
+        ref_obj = coordination_objective(A[i : i + 1], b[i : i + 1], tau[i : i + 1], ref[None])
+        assert obj[0] <= ref_obj[0] + 1e-9
+
+
+def test_algorithm1_gives_level_feet_at_rest(model, index):
+    d = mujoco.MjData(model)
+    dist = InitialStateDistribution(velocity_slope=-3.15, velocity_sd=0.1)
+    angles, velocities = dist.sample(np.random.default_rng(3), 200)
+    upright = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, upright, 0)
+    mujoco.mj_forward(model, upright)
+    jac = np.zeros((3, model.nv))
+    for angle, velocity in zip(angles, velocities, strict=True):
+        initialise_state(model, d, index, angle, velocity)
+        mujoco.mj_forward(model, d)
+        for body in index.foot_bodies:
+            assert d.xmat[body] == pytest.approx(upright.xmat[body], abs=1e-9)  # level
+            assert d.xpos[body] == pytest.approx(upright.xpos[body], abs=1e-9)  # same place
+            mujoco.mj_jacBodyCom(model, d, jac, None, body)
+            assert np.linalg.norm(jac @ d.qvel) < 1e-4
+        assert d.qpos[index.actuated_qpos[2]] == pytest.approx(angle)
+        assert d.qvel[index.actuated_qpos[5]] == pytest.approx(velocity)
+
+
+def test_method2_sampler_mean_and_slope():
+    dist = InitialStateDistribution(velocity_slope=-3.15, velocity_sd=0.1)
+    angle, velocity = dist.sample(np.random.default_rng(0), 20000)
+    assert angle.mean() == pytest.approx(0.09745, abs=0.003)
+    assert np.polyfit(angle, velocity, 1)[0] == pytest.approx(-3.15, abs=0.05)
+
+
+def test_initial_activation_equals_first_excitation():
+    env = BatchedBalanceEnv(2, seed=0)
+    env.reset(initial_ankle=np.array([[0.09, 0.0], [0.12, 0.1]]))
+    env.substeps = 1
+    target = np.tile(env.config.target_posture, (2, 1))
+    env.step(target)
+    # The first step used a = u, so integrating Eq. 2 left the activation at the excitation.
+    assert env.excitation.max() > 0.01
+    assert env.activation == pytest.approx(env.excitation, abs=1e-12)
+    env.step(target + 0.2)
+    assert np.abs(env.activation - env.excitation).max() > 1e-3
+
+
+def test_pd_hold_at_kp300_falls_and_reports_a_reason():
+    env = BatchedBalanceEnv(3, seed=1)
+    env.reset(initial_ankle=np.array([[0.15, 0.0], [0.0975, 0.0], [-0.05, 0.0]]))
+    reasons = np.zeros(3, dtype=int)
+    while env.alive.any():
+        _, reward, terminated, truncated, info = env.step(np.tile(env.config.target_posture, (3, 1)))
+        assert set(info) >= {"r_posture", "r_torque", "r_upright", "r_xcom", "reason", "time"}
+        assert np.all((reward >= 0.0) & (reward <= 1.3))  # weights sum to 1.3
+        reasons = np.where(terminated | truncated, info["reason"], reasons)
+    names = [TERMINATION_REASONS[r] for r in reasons]
+    assert all(n in ("fall", "slide", "lift") for n in names), names
+    assert np.all(env.end_time < 3.0)
+
+
+def test_nonfinite_state_ends_the_episode_without_crashing():
+    env = BatchedBalanceEnv(2, seed=0)
+    env.reset(initial_ankle=np.array([[0.09, 0.0], [0.09, 0.0]]))
+    env.datas[1].qvel[4] = np.nan
+    env.qvel[1, 4] = np.nan
+    env.sensors[1, env.index.sensor_length] = np.nan
+    _, _, terminated, _, info = env.step(np.tile(env.config.target_posture, (2, 1)))
+    assert terminated[1] and TERMINATION_REASONS[info["reason"][1]] == "nonfinite"
+    assert env.alive[0]
+
+
+def test_stiffer_pd_stands_longer_than_the_papers_gain():
+    """kp 300 is below the gravitational stiffness (~660 N m/rad): holding the target falls fast."""
+    from dataclasses import replace
+
+    from engine.balance_env import EnvConfig
+
+    end = {}
+    for kp in (300.0, 1500.0):
+        env = BatchedBalanceEnv(1, replace(EnvConfig(), kp=kp, episode_seconds=4.0), seed=0)
+        env.reset(initial_ankle=np.array([[0.0975, 0.0]]))
+        while env.alive[0]:
+            env.step(np.array([env.config.target_posture]))
+        end[kp] = env.end_time[0] if env.reason[0] != TERMINATION_REASONS.index("time_limit") else 4.0
+    assert end[300.0] < 1.6
+    assert end[1500.0] > end[300.0] + 0.5
+
+
+def test_gymnasium_env_checker_and_seeding():
+    env = BalanceEnv()
+    check_env(env, skip_render_check=True)
+    o1, _ = env.reset(seed=7)
+    a = env.action_space.sample()
+    s1 = env.step(a)
+    o2, _ = env.reset(seed=7)
+    s2 = env.step(a)
+    assert np.array_equal(o1, o2) and np.array_equal(s1[0], s2[0]) and s1[1] == s2[1]

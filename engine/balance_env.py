@@ -107,6 +107,9 @@ class BatchedBalanceEnv:
         self.initial_ankle = np.zeros((n, 2))  # angle, velocity
         self.end_time = np.zeros(n)
         self.target = np.zeros((n, nv))
+        self.coordination_log: list[tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
+        """When a list, one random physics step of every control step appends (A, b, tau) of the live
+        environments (float32): the MCN's training tuples, as MASS logs them."""
 
     # ----------------------------------------------------------------------------------- set-up
     def upright_com_height(self) -> float:
@@ -172,11 +175,12 @@ class BatchedBalanceEnv:
         full = np.concatenate([action, action], axis=1) if self.config.symmetric_action else action
         self.target[:] = 0.0
         self.target[:, self.index.actuated_dofs] = full
-        for _ in range(self.substeps):
+        logged_substep = self.rng.integers(self.substeps) if self.coordination_log is not None else -1
+        for substep in range(self.substeps):
             ids = np.flatnonzero(self.alive)
             if ids.size == 0:
                 break
-            self._physics_step(ids)
+            self._physics_step(ids, log=substep == logged_substep)
         # Terminations are checked at the control rate: a fall, slide or lift is decided by the state
         # reached at the end of the control interval, a non-finite number at once.
         self._check_termination(np.flatnonzero(self.alive))
@@ -193,7 +197,7 @@ class BatchedBalanceEnv:
         info["time"] = np.where(self.alive, self.control_step / self.config.control_hz, self.end_time)
         return self.observation(), reward, ended, truncated, info
 
-    def _physics_step(self, ids: np.ndarray) -> None:
+    def _physics_step(self, ids: np.ndarray, log: bool = False) -> None:
         m, ix = self.model, self.index
         state, moment = self.muscle_matrices(ids)
         A = moment * state.gain[:, None, :]
@@ -210,6 +214,8 @@ class BatchedBalanceEnv:
             self.dt,
         )
         tau = tau[:, ix.actuated_dofs]
+        if log and self.coordination_log is not None:
+            self.coordination_log.append((A.astype(np.float32), b.astype(np.float32), tau.astype(np.float32)))
         u = _excitations_for(self.coordinator, A, b, tau, ids, self.n_envs)
         a = np.where(self.fresh[ids, None], u, self.activation[ids])
         force = state.force(a)

@@ -71,6 +71,56 @@ def cmd_bench_sim(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_train(args: argparse.Namespace) -> int:
+    from engine.train import TrainConfig, train
+
+    config = TrainConfig(
+        method=args.method,
+        iterations=args.iterations,
+        workers=args.workers,
+        envs_per_worker=args.envs_per_worker,
+        seed=args.seed,
+        curriculum_switch=args.curriculum_switch,
+    )
+    init_from = Path(args.init_from) if args.init_from else None
+    meta = train(Path(args.out), config, resume=args.resume, init_from=init_from)
+    _print(
+        {k: meta[k] for k in ("name", "method", "iterations", "transitions", "wall_time_s", "best_training_success")},
+        args.json,
+    )
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from engine.evaluate import evaluate
+
+    result = evaluate(args.controller, args.trials, args.seed, workers=args.workers)
+    if args.out:
+        Path(args.out).write_text(json.dumps(result, indent=2))
+    _print(result, args.json)
+    return 0
+
+
+def cmd_bench_train(args: argparse.Namespace) -> int:
+    from engine.bench import bench_train
+
+    _print(bench_train(args.iterations, args.envs_per_worker), args.json)
+    return 0
+
+
+def _int_range(lo: int, hi: int, name: str):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer in [{lo}, {hi}], got {text}") from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer in [{lo}, {hi}], got {text}")
+        return value
+
+    return parse
+
+
 def _range_checked(lo: float, hi: float, name: str):
     def parse(text: str) -> float:
         value = float(text)
@@ -107,6 +157,33 @@ def parser() -> argparse.ArgumentParser:
     sim.add_argument("--json", action="store_true")
     sim.set_defaults(fn=cmd_simulate)
 
+    tr = sub.add_parser("train", help="train a controller (CPN by PPO, MCN alongside) by one of the three methods")
+    tr.add_argument("--method", type=int, choices=[1, 2, 3], required=True)
+    tr.add_argument("--out", required=True, help="directory, e.g. trained/method1")
+    tr.add_argument("--iterations", type=_int_range(1, 10**6, "--iterations"), default=3000)
+    tr.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
+    tr.add_argument("--workers", type=_int_range(1, 64, "--workers"), default=2)
+    tr.add_argument("--envs-per-worker", type=_int_range(1, 1024, "--envs-per-worker"), default=16)
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument(
+        "--curriculum-switch",
+        type=_int_range(0, 10**6, "--curriculum-switch"),
+        default=1000,
+        help="method 3: iteration at which method 2 starts from the best method-1 networks",
+    )
+    tr.add_argument("--init-from", help="method 3: start method 2 from this controller (e.g. trained/method1)")
+    tr.add_argument("--json", action="store_true")
+    tr.set_defaults(fn=cmd_train)
+
+    ev = sub.add_parser("evaluate", help="success and final posture on the method-2 test distribution")
+    ev.add_argument("--controller", required=True, help="trained/NAME or 'baseline'")
+    ev.add_argument("--trials", type=_int_range(1, 10**6, "--trials"), default=1000)
+    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--workers", type=_int_range(1, 64, "--workers"), default=2)
+    ev.add_argument("--out", help="also write the JSON here")
+    ev.add_argument("--json", action="store_true")
+    ev.set_defaults(fn=cmd_evaluate)
+
     bench = sub.add_parser("bench", help="benchmarks").add_subparsers(dest="bench_command", required=True)
     bs = bench.add_parser("sim", help="physics throughput, open and closed loop, one and two cores")
     bs.add_argument("--envs", type=int, default=64)
@@ -114,6 +191,11 @@ def parser() -> argparse.ArgumentParser:
     bs.add_argument("--coordinator", choices=["mcn", "exact"], default="mcn")
     bs.add_argument("--json", action="store_true")
     bs.set_defaults(fn=cmd_bench_sim)
+    bt = bench.add_parser("train", help="training-loop throughput on both cores, with and without MCN updates")
+    bt.add_argument("--iterations", type=_int_range(1, 1000, "--iterations"), default=5)
+    bt.add_argument("--envs-per-worker", type=_int_range(1, 1024, "--envs-per-worker"), default=16)
+    bt.add_argument("--json", action="store_true")
+    bt.set_defaults(fn=cmd_bench_train)
     return p
 
 

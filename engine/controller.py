@@ -1,0 +1,175 @@
+"""Controllers: what turns observations into target angles, and which coordinator turns those into muscles.
+
+A learned controller is a directory in `trained/` holding `controller.pt` (CPN, observation normaliser,
+MCN and the configs it was trained with) and `metadata.json`. The baseline holds the target posture with
+stable PD and solves Eq. 7 exactly: the no-learning reference every learned controller is compared with.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, fields, is_dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+
+from engine.balance_env import BatchedBalanceEnv, EnvConfig
+from engine.coordination import Coordinator, ExactCoordinator, MuscleCoordinationNet, NetworkCoordinator
+from engine.ppo import ActorCritic, PPOConfig, RunningNorm
+from engine.rewards import RewardConfig
+from engine.rsi import InitialStateDistribution
+
+BASELINE = "baseline"
+CONTROLLER_FILE = "controller.pt"
+
+
+class Controller(Protocol):
+    name: str
+    env_config: EnvConfig
+
+    def targets(self, obs: np.ndarray) -> np.ndarray:
+        """obs (N, 28) -> target angles (N, 3 or 6) in rad."""
+        ...
+
+    def coordinator(self) -> Coordinator:
+        """A fresh coordinator for one batched environment."""
+        ...
+
+
+@dataclass
+class BaselineController:
+    """Target posture held by stable PD; Eq. 7 solved exactly."""
+
+    env_config: EnvConfig
+    name: str = BASELINE
+
+    def targets(self, obs: np.ndarray) -> np.ndarray:
+        return np.tile(self.env_config.target_posture, (obs.shape[0], 1))
+
+    def coordinator(self) -> Coordinator:
+        return ExactCoordinator()
+
+
+@dataclass
+class LearnedController:
+    """CPN (deterministic: the Gaussian's mean) + MCN."""
+
+    name: str
+    env_config: EnvConfig
+    ppo_config: PPOConfig
+    policy: ActorCritic
+    norm: RunningNorm
+    mcn: MuscleCoordinationNet
+
+    def targets(self, obs: np.ndarray) -> np.ndarray:
+        with torch.inference_mode():
+            x = torch.as_tensor(self.norm(obs), dtype=torch.float32)
+            action = self.policy.policy(x).numpy().astype(float)
+        return action_to_targets(action, self.env_config, self.ppo_config)
+
+    def coordinator(self) -> Coordinator:
+        return NetworkCoordinator(self.mcn)
+
+
+def action_to_targets(action: np.ndarray, env_config: EnvConfig, ppo_config: PPOConfig) -> np.ndarray:
+    """Policy action (N, k) -> target angles: target posture plus action_scale * action (rad)."""
+    posture = np.asarray(env_config.target_posture)
+    if not env_config.symmetric_action:
+        posture = np.tile(posture, 2)
+    return posture + ppo_config.action_scale * action
+
+
+def config_to_dict(config: Any) -> dict:
+    return asdict(config)
+
+
+def env_config_from_dict(d: dict) -> EnvConfig:
+    d = dict(d)
+    d["initial_state"] = InitialStateDistribution(**d["initial_state"])
+    d["reward"] = RewardConfig(**d["reward"])
+    d["target_posture"] = tuple(d["target_posture"])
+    return EnvConfig(**d)
+
+
+def dataclass_from_dict(cls: type, d: dict) -> Any:
+    """Rebuild a flat frozen dataclass, turning lists back into tuples where the field is a tuple."""
+    assert is_dataclass(cls)
+    kwargs = {}
+    for f in fields(cls):
+        if f.name in d:
+            value = d[f.name]
+            kwargs[f.name] = tuple(value) if isinstance(value, list) else value
+    return cls(**kwargs)
+
+
+def save_controller(
+    directory: Path,
+    env_config: EnvConfig,
+    ppo_config: PPOConfig,
+    policy: ActorCritic,
+    norm: RunningNorm,
+    mcn: MuscleCoordinationNet,
+) -> Path:
+    directory.mkdir(parents=True, exist_ok=True)
+    path = directory / CONTROLLER_FILE
+    tmp = path.with_suffix(".tmp")
+    torch.save(
+        {
+            "env_config": config_to_dict(env_config),
+            "ppo_config": config_to_dict(ppo_config),
+            "policy": policy.state_dict(),
+            "norm": norm.state_dict(),
+            "mcn": mcn.state_dict(),
+            "obs_dim": policy.policy[0].in_features,
+            "act_dim": policy.log_std.shape[0],
+        },
+        tmp,
+    )
+    tmp.replace(path)
+    return path
+
+
+def load_controller(spec: str | Path) -> Controller:
+    """`baseline`, or a directory holding controller.pt (e.g. trained/method1)."""
+    if str(spec) == BASELINE:
+        return BaselineController(EnvConfig())
+    directory = Path(spec)
+    path = directory / CONTROLLER_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"controller: no {CONTROLLER_FILE} in {directory} (or use '{BASELINE}')")
+    saved = torch.load(path, weights_only=True)
+    ppo_config = dataclass_from_dict(PPOConfig, saved["ppo_config"])
+    policy = ActorCritic(saved["obs_dim"], saved["act_dim"], ppo_config.hidden)
+    policy.load_state_dict(saved["policy"])
+    policy.eval()
+    mcn = MuscleCoordinationNet()
+    mcn.load_state_dict(saved["mcn"])
+    mcn.eval()
+    return LearnedController(
+        name=directory.name,
+        env_config=env_config_from_dict(saved["env_config"]),
+        ppo_config=ppo_config,
+        policy=policy,
+        norm=RunningNorm.from_state_dict(saved["norm"]),
+        mcn=mcn,
+    )
+
+
+def controller_hash(spec: str | Path) -> str:
+    """SHA-256 of controller.pt (or of the word 'baseline')."""
+    if str(spec) == BASELINE:
+        return hashlib.sha256(BASELINE.encode()).hexdigest()
+    return hashlib.sha256((Path(spec) / CONTROLLER_FILE).read_bytes()).hexdigest()
+
+
+def read_metadata(spec: str | Path) -> dict:
+    if str(spec) == BASELINE:
+        return {"name": BASELINE, "description": "target posture held by stable PD, Eq. 7 solved exactly"}
+    return json.loads((Path(spec) / "metadata.json").read_text())
+
+
+def make_env(controller: Controller, n_envs: int, seed: int | None = None, muscles=None) -> BatchedBalanceEnv:
+    return BatchedBalanceEnv(n_envs, controller.env_config, controller.coordinator(), muscles, seed)

@@ -1,0 +1,79 @@
+"""`balance evaluate`: a controller's success on the method-2 test distribution, reported as the paper does."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from engine.balance_env import TERMINATION_REASONS
+from engine.controller import controller_hash
+from engine.episodes import TrialBatch, run_trials_parallel
+from engine.muscles import MuscleParameters
+from engine.rsi import InitialStateDistribution
+from engine.train import method_distribution
+
+POSTURE_COLUMNS = ("pelvis_tilt_deg", "hip_deg", "knee_deg", "ankle_deg")
+
+
+def test_distribution() -> InitialStateDistribution:
+    """The method-2 test distribution: ankle N(0.09745, 0.1) rad, velocity N(-omega theta, 0.1) rad/s."""
+    return method_distribution(2)
+
+
+def sample_initial_states(n: int, seed: int, distribution: InitialStateDistribution | None = None) -> np.ndarray:
+    """(n, 2) initial ankle angle and velocity, reproducible from the seed."""
+    angle, velocity = (distribution or test_distribution()).sample(np.random.default_rng(seed), n)
+    return np.column_stack([angle, velocity])
+
+
+def summarise(trials: TrialBatch) -> dict:
+    """Success rate, counts by termination reason, Table-2 final posture (successes), time to settle."""
+    ok = trials.success
+    counts = {name: int(np.sum(trials.reason == code)) for code, name in enumerate(TERMINATION_REASONS) if code}
+    joints = np.degrees(trials.final_joints[ok])
+    # Table 2 reports one leg; the model is symmetric in the sagittal plane, so right and left are pooled.
+    columns = {
+        "pelvis_tilt_deg": joints[:, 0],
+        "hip_deg": np.concatenate([joints[:, 1], joints[:, 4]]),
+        "knee_deg": np.concatenate([joints[:, 2], joints[:, 5]]),
+        "ankle_deg": np.concatenate([joints[:, 3], joints[:, 6]]),
+        "com_x_m": trials.final_com[ok, 0],
+    }
+    posture = {k: {"mean": _stat(np.mean, v), "sd": _stat(np.std, v)} for k, v in columns.items()}
+    settle = trials.settle_time[ok]
+    settled = settle[np.isfinite(settle)]
+    return {
+        "trials": len(ok),
+        "successes": int(ok.sum()),
+        "success_rate": float(ok.mean()) if len(ok) else float("nan"),
+        "terminations": counts,
+        "final_posture": posture,
+        "settle_time_s": {
+            "mean": _stat(np.mean, settled),
+            "sd": _stat(np.std, settled),
+            "settled_fraction_of_successes": float(len(settled) / max(len(settle), 1)),
+            "threshold_m_per_s": 0.01,
+        },
+    }
+
+
+def _stat(fn, values: np.ndarray) -> float | None:
+    return float(fn(values)) if len(values) else None
+
+
+def evaluate(
+    spec: str,
+    trials: int,
+    seed: int,
+    workers: int = 2,
+    muscles: MuscleParameters | None = None,
+) -> dict:
+    """Evaluate the controller `spec` (a directory or 'baseline') on `trials` method-2 test states."""
+    initial = sample_initial_states(trials, seed)
+    batch = run_trials_parallel(spec, initial, workers=workers, muscles=muscles, seed=seed)
+    return {
+        "controller": str(spec),
+        "controller_sha256": controller_hash(spec),
+        "seed": seed,
+        "distribution": "method-2 test: ankle N(0.09745, 0.1) rad, velocity N(-omega * angle, 0.1) rad/s",
+        **summarise(batch),
+    }

@@ -1,0 +1,211 @@
+"""PPO for the control policy network (CPN): networks, advantage estimation, loss and update.
+
+The defaults are the paper's Table 1 (discount 0.99, Adam 1e-4, minibatch 128, 2048 transitions an
+iteration, 10 epochs, clip 0.2, 2x256 policy). Choices the paper leaves open, made here:
+- GAE with lambda 0.95; a separate 2x256 value network (tanh), trained with the same optimiser.
+- Observations normalised by running mean and variance (clipped at 10 SD), frozen within an iteration.
+- Gaussian policy with a state-independent log-std (initial SD 0.5); the action a is unbounded and the
+  environment's target angles are `target_posture + action_scale * a`, clipped to the joint ranges.
+- No entropy bonus (coefficient 0 by default); gradient-norm clipping 0.5 on each network; advantages
+  normalised per minibatch. Rewards are multiplied by `reward_scale` (0.1) before learning so that returns
+  are O(10) and the value network reaches them within a few iterations at Adam 1e-4.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO hyper-parameters; defaults from the paper's Table 1 where it states them."""
+
+    gamma: float = 0.99
+    """Discount factor."""
+    gae_lambda: float = 0.95
+    """GAE lambda (not stated in the paper)."""
+    learning_rate: float = 1e-4
+    """Adam step size for both networks."""
+    minibatch_size: int = 128
+    """Transitions per gradient step."""
+    transitions_per_iteration: int = 2048
+    """Policy transitions collected per iteration, over all environments."""
+    epochs: int = 10
+    """Passes over each iteration's batch."""
+    clip: float = 0.2
+    """PPO probability-ratio clip."""
+    value_coef: float = 0.5
+    """Weight of the value loss."""
+    entropy_coef: float = 0.0
+    """Weight of the entropy bonus."""
+    max_grad_norm: float = 0.5
+    """Gradient-norm clip."""
+    hidden: tuple[int, ...] = (256, 256)
+    """Hidden layer widths of the policy and of the value network."""
+    initial_std: float = 0.5
+    """Initial policy SD, in units of the action scale."""
+    action_scale: float = 0.3
+    """Radians of target-angle offset per unit action."""
+    reward_scale: float = 0.1
+    """Multiplier on the environment's reward before it enters the returns."""
+
+
+def _mlp(n_in: int, hidden: tuple[int, ...], n_out: int, out_gain: float) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    width = n_in
+    for h in hidden:
+        linear = nn.Linear(width, h)
+        nn.init.orthogonal_(linear.weight, np.sqrt(2))
+        nn.init.zeros_(linear.bias)
+        layers += [linear, nn.Tanh()]
+        width = h
+    last = nn.Linear(width, n_out)
+    nn.init.orthogonal_(last.weight, out_gain)
+    nn.init.zeros_(last.bias)
+    layers.append(last)
+    return nn.Sequential(*layers)
+
+
+class ActorCritic(nn.Module):
+    """Gaussian policy mean(obs) with a learned state-independent log-std, and a value network."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, ...] = (256, 256), initial_std: float = 0.5):
+        super().__init__()
+        self.policy = _mlp(obs_dim, hidden, act_dim, 0.01)
+        self.value = _mlp(obs_dim, hidden, 1, 1.0)
+        self.log_std = nn.Parameter(torch.full((act_dim,), float(np.log(initial_std))))
+
+    def distribution(self, obs: torch.Tensor) -> torch.distributions.Normal:
+        return torch.distributions.Normal(self.policy(obs), self.log_std.exp().expand(obs.shape[0], -1))
+
+    def act(self, obs: torch.Tensor, deterministic: bool = False) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """obs (N, obs_dim) normalised -> action (N, act_dim), log-prob (N,), value (N,)."""
+        dist = self.distribution(obs)
+        action = dist.mean if deterministic else dist.sample()
+        return action, dist.log_prob(action).sum(-1), self.value(obs)[:, 0]
+
+
+class RunningNorm:
+    """Running mean and variance of observations (Chan et al.'s parallel update)."""
+
+    def __init__(self, dim: int, clip: float = 10.0):
+        self.mean = np.zeros(dim)
+        self.var = np.ones(dim)
+        self.count = 1e-4
+        self.clip = clip
+
+    def update(self, x: np.ndarray) -> None:
+        """x (N, dim)."""
+        n = x.shape[0]
+        if n == 0:
+            return
+        delta = x.mean(axis=0) - self.mean
+        total = self.count + n
+        self.mean = self.mean + delta * n / total
+        self.var = (self.var * self.count + x.var(axis=0) * n + delta**2 * self.count * n / total) / total
+        self.count = total
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        return np.clip((x - self.mean) / np.sqrt(self.var + 1e-8), -self.clip, self.clip)
+
+    def state_dict(self) -> dict:
+        return {"mean": self.mean.tolist(), "var": self.var.tolist(), "count": self.count, "clip": self.clip}
+
+    @classmethod
+    def from_state_dict(cls, state: dict) -> RunningNorm:
+        norm = cls(len(state["mean"]), state["clip"])
+        norm.mean, norm.var, norm.count = np.array(state["mean"]), np.array(state["var"]), float(state["count"])
+        return norm
+
+
+def gae_advantages(
+    rewards: np.ndarray,
+    values: np.ndarray,
+    next_values: np.ndarray,
+    terminated: np.ndarray,
+    ends: np.ndarray,
+    gamma: float,
+    lam: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Generalised advantage estimation over (T, N) arrays of one rollout.
+
+    values[t] is V(s_t); next_values[t] is V(s_{t+1}) of the same episode (the bootstrap after a
+    truncation, ignored after a true termination). terminated[t]: s_{t+1} is terminal (value 0);
+    ends[t]: the episode ends at t (terminated or truncated), so the trace is cut there.
+    Returns advantages and returns (advantage + value), both (T, N).
+    """
+    T = rewards.shape[0]
+    advantages = np.zeros_like(rewards)
+    running = np.zeros(rewards.shape[1:])
+    for t in reversed(range(T)):
+        bootstrap = np.where(terminated[t], 0.0, next_values[t])
+        delta = rewards[t] + gamma * bootstrap - values[t]
+        running = delta + gamma * lam * np.where(ends[t], 0.0, running)
+        advantages[t] = running
+    return advantages, advantages + values
+
+
+def ppo_losses(
+    model: ActorCritic,
+    obs: torch.Tensor,
+    actions: torch.Tensor,
+    old_log_prob: torch.Tensor,
+    advantages: torch.Tensor,
+    returns: torch.Tensor,
+    clip: float,
+) -> dict[str, torch.Tensor]:
+    """Clipped surrogate policy loss, value loss (0.5 MSE), entropy and approximate KL for one minibatch."""
+    dist = model.distribution(obs)
+    log_prob = dist.log_prob(actions).sum(-1)
+    ratio = (log_prob - old_log_prob).exp()
+    adv = (advantages - advantages.mean()) / (advantages.std() + 1e-8) if advantages.numel() > 1 else advantages
+    policy_loss = -torch.min(ratio * adv, ratio.clamp(1 - clip, 1 + clip) * adv).mean()
+    value_loss = 0.5 * (model.value(obs)[:, 0] - returns).pow(2).mean()
+    entropy = dist.entropy().sum(-1).mean()
+    approx_kl = ((ratio - 1) - (log_prob - old_log_prob)).mean()
+    return {"policy": policy_loss, "value": value_loss, "entropy": entropy, "approx_kl": approx_kl}
+
+
+def ppo_update(
+    model: ActorCritic,
+    optimiser: torch.optim.Optimizer,
+    batch: dict[str, np.ndarray],
+    config: PPOConfig,
+    rng: np.random.Generator,
+) -> dict[str, float]:
+    """config.epochs passes of minibatch PPO over a flat batch (obs, actions, log_prob, advantages, returns).
+
+    Returns the mean of each loss term over all minibatches.
+    """
+    tensors = {k: torch.as_tensor(v, dtype=torch.float32) for k, v in batch.items()}
+    n = tensors["obs"].shape[0]
+    sums: dict[str, float] = {}
+    count = 0
+    for _ in range(config.epochs):
+        order = torch.as_tensor(rng.permutation(n))
+        for start in range(0, n, config.minibatch_size):
+            idx = order[start : start + config.minibatch_size]
+            losses = ppo_losses(
+                model,
+                tensors["obs"][idx],
+                tensors["actions"][idx],
+                tensors["log_prob"][idx],
+                tensors["advantages"][idx],
+                tensors["returns"][idx],
+                config.clip,
+            )
+            loss = losses["policy"] + config.value_coef * losses["value"] - config.entropy_coef * losses["entropy"]
+            optimiser.zero_grad()
+            loss.backward()
+            # Each network is clipped on its own so that a large value gradient cannot shrink the policy's.
+            nn.utils.clip_grad_norm_([*model.policy.parameters(), model.log_std], config.max_grad_norm)
+            nn.utils.clip_grad_norm_(model.value.parameters(), config.max_grad_norm)
+            optimiser.step()
+            for k, v in losses.items():
+                sums[k] = sums.get(k, 0.0) + v.item()
+            count += 1
+    return {k: v / max(count, 1) for k, v in sums.items()}

@@ -1,0 +1,445 @@
+"""`balance train`: PPO for the CPN with the MCN learned alongside, on spawned rollout workers.
+
+One iteration: every worker runs `steps` control steps on its environments with the current networks;
+the trainer computes GAE, runs the PPO epochs, updates the observation normaliser, adds the logged Eq. 7
+tuples to the MCN's buffer and takes MCN steps. Before the first iteration the MCN is pre-trained on
+tuples logged while the exact solver drives the muscles, so the policy never starts on a random muscle
+layer. Everything needed to resume (networks, optimisers, normaliser, buffer, RNG, curve) is checkpointed.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import signal
+import subprocess
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from engine.balance_env import TERMINATION_REASONS, BatchedBalanceEnv, EnvConfig
+from engine.controller import config_to_dict, dataclass_from_dict, env_config_from_dict, save_controller
+from engine.coordination import MuscleCoordinationNet
+from engine.mcn_training import CoordinationBuffer, tracking_error, train_mcn
+from engine.ppo import ActorCritic, PPOConfig, RunningNorm, gae_advantages, ppo_update
+from engine.rsi import InitialStateDistribution
+from engine.sampler import SUCCESS, RolloutRequest, SamplerPool
+
+CHECKPOINT_FILE = "checkpoint.pt"
+CURVE_FILE = "curve.csv"
+STOP_FILE = "STOP"
+CHECKPOINT_TUPLES = 20_000  # MCN tuples kept in a checkpoint (the buffer refills within a few iterations)
+
+
+def upright_omega() -> float:
+    """omega = sqrt(g / COM height) of the upright model (1/s)."""
+    return BatchedBalanceEnv(1).omega
+
+
+def method_distribution(
+    method: int,
+    phase: int = 2,
+    angle_mean: float = 0.09745,
+    angle_sd: float = 0.1,
+    velocity_sd: float = 0.1,
+    velocity_slope: float | None = None,
+) -> InitialStateDistribution:
+    """Initial states of the paper's methods: 1 zero velocity; 2 velocity N(s theta, sd); 3 is 1 then 2."""
+    if method == 1 or (method == 3 and phase == 1):
+        return InitialStateDistribution(angle_mean, angle_sd, 0.0, 0.0)
+    slope = -upright_omega() if velocity_slope is None else velocity_slope
+    return InitialStateDistribution(angle_mean, angle_sd, slope, velocity_sd)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything about a training run except the PPO hyper-parameters and the task."""
+
+    method: int = 1
+    """Training method of section 2.2: 1, 2 or 3 (curriculum)."""
+    iterations: int = 3000
+    """PPO iterations to run (in total, counting those before a resume)."""
+    workers: int = 2
+    """Rollout processes."""
+    envs_per_worker: int = 16
+    """Environments each worker steps together."""
+    seed: int = 0
+    """Seeds the networks, the workers' initial states and the minibatch order."""
+    angle_mean: float = 0.09745
+    """Initial ankle angle mean (rad)."""
+    angle_sd: float = 0.1
+    """Initial ankle angle SD (rad)."""
+    velocity_sd: float = 0.1
+    """Initial ankle velocity SD (rad/s) of method 2."""
+    velocity_slope: float | None = None
+    """s of method 2 (1/s); None: -omega of the model."""
+    curriculum_switch: int = 1000
+    """Method 3: iteration at which training moves from method 1 to method 2 (from the best networks)."""
+    mcn_pretrain_transitions: int = 16384
+    """Control steps of exact-solver rollouts whose Eq. 7 tuples pre-train the MCN."""
+    mcn_pretrain_steps: int = 4000
+    """Adam steps of MCN pre-training."""
+    mcn_pretrain_learning_rate: float = 1e-3
+    """Adam step size during pre-training."""
+    mcn_learning_rate: float = 1e-4
+    """Adam step size of the MCN updates during PPO."""
+    mcn_steps_per_iteration: int = 48
+    """MCN Adam steps per PPO iteration (MASS: about 48)."""
+    mcn_minibatch: int = 128
+    """Tuples per MCN step."""
+    mcn_buffer: int = 200_000
+    """Tuples kept for MCN training."""
+    checkpoint_every: int = 10
+    """Iterations between checkpoints."""
+    best_window: int = 20
+    """Iterations over which the success fraction that selects the best networks is averaged."""
+
+    def distribution(self, phase: int) -> InitialStateDistribution:
+        return method_distribution(
+            self.method, phase, self.angle_mean, self.angle_sd, self.velocity_sd, self.velocity_slope
+        )
+
+
+@dataclass
+class TrainState:
+    iteration: int = 0
+    transitions: int = 0
+    wall_s: float = 0.0
+    phase: int = 1
+    best_success: float = -1.0
+    curve: list[dict] = field(default_factory=list)
+
+
+def git_commit() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True)
+        return out.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+class Trainer:
+    def __init__(
+        self,
+        out: Path,
+        config: TrainConfig,
+        ppo: PPOConfig | None = None,
+        env_config: EnvConfig | None = None,
+        init_from: Path | None = None,
+        log=print,
+    ):
+        self.out, self.config, self.log = out, config, log
+        self.ppo = ppo or PPOConfig()
+        self.base_env_config = env_config or EnvConfig()
+        self.init_from = init_from
+        torch.manual_seed(config.seed)
+        self.rng = np.random.default_rng(config.seed)
+        self.model = ActorCritic(
+            28, 3 if self.base_env_config.symmetric_action else 6, self.ppo.hidden, self.ppo.initial_std
+        )
+        self.optimiser = torch.optim.Adam(self.model.parameters(), lr=self.ppo.learning_rate)
+        self.norm = RunningNorm(28)
+        self.mcn = MuscleCoordinationNet()
+        self.mcn_optimiser = torch.optim.Adam(self.mcn.parameters(), lr=config.mcn_learning_rate)
+        self.buffer = CoordinationBuffer(config.mcn_buffer)
+        self.state = TrainState()
+        self.mcn_report: dict = {}
+        self.pool: SamplerPool | None = None
+        self._stop = False
+
+    # ------------------------------------------------------------------------------ set-up and state
+    def env_config(self) -> EnvConfig:
+        return replace(self.base_env_config, initial_state=self.config.distribution(self.state.phase))
+
+    def steps_per_iteration(self) -> int:
+        n = self.config.workers * self.config.envs_per_worker
+        return max(1, int(np.ceil(self.ppo.transitions_per_iteration / n)))
+
+    def _start_pool(self) -> None:
+        if self.pool is not None:
+            self.pool.close()
+        seed = self.config.seed + 7919 * (self.state.iteration + 1)
+        self.pool = SamplerPool(self.config.workers, self.env_config(), self.ppo, self.config.envs_per_worker, seed)
+
+    def save_checkpoint(self) -> None:
+        self.out.mkdir(parents=True, exist_ok=True)
+        payload = {
+            "config": asdict(self.config),
+            "ppo": asdict(self.ppo),
+            "env_config": config_to_dict(self.base_env_config),
+            "model": self.model.state_dict(),
+            "optimiser": self.optimiser.state_dict(),
+            "mcn": self.mcn.state_dict(),
+            "mcn_optimiser": self.mcn_optimiser.state_dict(),
+            "norm": self.norm.state_dict(),
+            "state": asdict(self.state),
+            "mcn_report": self.mcn_report,
+            "rng": self.rng.bit_generator.state,
+            "buffer": self.buffer.latest(CHECKPOINT_TUPLES),
+        }
+        tmp = self.out / (CHECKPOINT_FILE + ".tmp")
+        torch.save(payload, tmp)
+        tmp.replace(self.out / CHECKPOINT_FILE)
+        self._write_curve()
+
+    @classmethod
+    def resume(cls, out: Path, iterations: int | None = None, log=print) -> Trainer:
+        saved = torch.load(out / CHECKPOINT_FILE, weights_only=False)
+        config = dataclass_from_dict(TrainConfig, saved["config"])
+        if iterations is not None:
+            config = replace(config, iterations=iterations)
+        trainer = cls(
+            out,
+            config,
+            dataclass_from_dict(PPOConfig, saved["ppo"]),
+            env_config_from_dict(saved["env_config"]),
+            log=log,
+        )
+        trainer.model.load_state_dict(saved["model"])
+        trainer.optimiser.load_state_dict(saved["optimiser"])
+        trainer.mcn.load_state_dict(saved["mcn"])
+        trainer.mcn_optimiser.load_state_dict(saved["mcn_optimiser"])
+        trainer.norm = RunningNorm.from_state_dict(saved["norm"])
+        trainer.state = TrainState(**saved["state"])
+        trainer.mcn_report = saved["mcn_report"]
+        trainer.rng.bit_generator.state = saved["rng"]
+        buf = saved["buffer"]
+        trainer.buffer.add(buf["A"], buf["b"], buf["tau"])
+        return trainer
+
+    def load_networks(self, directory: Path) -> None:
+        """Start from the networks of a saved controller (method 3 from method 1's best)."""
+        saved = torch.load(directory / "controller.pt", weights_only=True)
+        self.model.load_state_dict(saved["policy"])
+        self.norm = RunningNorm.from_state_dict(saved["norm"])
+        self.mcn.load_state_dict(saved["mcn"])
+        self.optimiser = torch.optim.Adam(self.model.parameters(), lr=self.ppo.learning_rate)
+        self.mcn_optimiser = torch.optim.Adam(self.mcn.parameters(), lr=self.config.mcn_learning_rate)
+
+    # ------------------------------------------------------------------------------ the loop
+    def request_stop(self, *_) -> None:
+        self._stop = True
+        self.log("stop requested: finishing this iteration and checkpointing")
+
+    def run(self) -> TrainState:
+        signal.signal(signal.SIGTERM, self.request_stop)
+        signal.signal(signal.SIGINT, self.request_stop)
+        fresh = self.state.iteration == 0
+        if fresh and self.init_from is not None:
+            self.load_networks(self.init_from)
+            self.state.phase = 2
+            self.mcn_report["init_from"] = str(self.init_from)
+        elif fresh and self.config.method == 2:
+            self.state.phase = 2
+        self._start_pool()
+        try:
+            if fresh and self.init_from is None:
+                self.pretrain_mcn()
+            while self.state.iteration < self.config.iterations and not self._stop:
+                if (self.out / STOP_FILE).exists():
+                    self.log(f"{STOP_FILE} file found: stopping")
+                    break
+                self.iterate()
+                if self.state.iteration % self.config.checkpoint_every == 0:
+                    self.save_checkpoint()
+        finally:
+            self.save_checkpoint()
+            if self.pool is not None:
+                self.pool.close()
+        return self.state
+
+    def pretrain_mcn(self) -> None:
+        assert self.pool is not None
+        start = time.perf_counter()
+        n = self.config.workers * self.config.envs_per_worker
+        steps = max(1, self.config.mcn_pretrain_transitions // n)
+        request = RolloutRequest(steps, self.model.state_dict(), self.norm.state_dict(), None, True)
+        parts = [o["coordination"] for o in self.pool.rollout(request) if o["coordination"] is not None]
+        A, b, tau = (np.concatenate([p[j] for p in parts]) for j in range(3))
+        held = min(2000, len(A) // 5)
+        self.buffer.add(A[held:], b[held:], tau[held:])
+        optimiser = torch.optim.Adam(self.mcn.parameters(), lr=self.config.mcn_pretrain_learning_rate)
+        loss = train_mcn(self.mcn, optimiser, self.buffer, self.config.mcn_pretrain_steps, 256, self.rng)
+        self.mcn_report["pretrain"] = {
+            "tuples": int(len(A) - held),
+            "final_loss": loss,
+            "seconds": time.perf_counter() - start,
+            "held_out": tracking_error(self.mcn, A[:held], b[:held], tau[:held]),
+        }
+        self.mcn.train()
+        self.log(f"MCN pre-trained on {len(A) - held} tuples: held-out {self.mcn_report['pretrain']['held_out']}")
+
+    def iterate(self) -> None:
+        assert self.pool is not None
+        c, s = self.config, self.state
+        if c.method == 3 and s.phase == 1 and s.iteration >= c.curriculum_switch:
+            self._switch_to_method_2()
+        t0 = time.perf_counter()
+        T = self.steps_per_iteration()
+        request = RolloutRequest(T, self.model.state_dict(), self.norm.state_dict(), self.mcn.state_dict(), True)
+        outs = self.pool.rollout(request)
+        t_sample = time.perf_counter() - t0
+
+        batch = {
+            k: np.concatenate([o[k] for o in outs], axis=1)
+            for k in ("obs", "actions", "log_prob", "values", "next_values", "rewards", "terminated", "ends")
+        }
+        scale = self.ppo.reward_scale
+        adv, ret = gae_advantages(
+            batch["rewards"] * scale,
+            batch["values"],
+            batch["next_values"],
+            batch["terminated"],
+            batch["ends"],
+            self.ppo.gamma,
+            self.ppo.gae_lambda,
+        )
+        flat = {
+            "obs": self.norm(batch["obs"].reshape(-1, 28)),
+            "actions": batch["actions"].reshape(len(adv.ravel()), -1),
+            "log_prob": batch["log_prob"].ravel(),
+            "advantages": adv.ravel(),
+            "returns": ret.ravel(),
+        }
+        losses = ppo_update(self.model, self.optimiser, flat, self.ppo, self.rng)
+        self.norm.update(batch["obs"].reshape(-1, 28).astype(float))
+
+        tuples = [o["coordination"] for o in outs if o["coordination"] is not None]
+        mcn_loss = float("nan")
+        mcn_rms = float("nan")
+        if tuples:
+            A, b, tau = (np.concatenate([p[j] for p in tuples]) for j in range(3))
+            if s.iteration % 10 == 0:
+                mcn_rms = tracking_error(self.mcn, A[:512], b[:512], tau[:512])["mcn_torque_rms_nm"]
+                self.mcn.train()
+            self.buffer.add(A, b, tau)
+            if c.mcn_steps_per_iteration:
+                mcn_loss = train_mcn(
+                    self.mcn, self.mcn_optimiser, self.buffer, c.mcn_steps_per_iteration, c.mcn_minibatch, self.rng
+                )
+        elapsed = time.perf_counter() - t0
+        episodes = np.concatenate([o["episodes"] for o in outs])
+        n_transitions = int(batch["rewards"].size)
+        s.iteration += 1
+        s.transitions += n_transitions
+        s.wall_s += elapsed
+        success = float(np.mean(episodes[:, 2] == SUCCESS)) if len(episodes) else float("nan")
+        row = {
+            "iteration": s.iteration,
+            "phase": s.phase,
+            "transitions": s.transitions,
+            "wall_s": round(s.wall_s, 2),
+            "mean_step_reward": float(batch["rewards"].mean()),
+            "episodes": len(episodes),
+            "mean_episode_return": float(episodes[:, 0].mean()) if len(episodes) else float("nan"),
+            "mean_episode_length_s": float(episodes[:, 1].mean() / self.base_env_config.control_hz)
+            if len(episodes)
+            else float("nan"),
+            "success_fraction": success,
+            "samples_per_s": n_transitions / elapsed,
+            "sampling_share": t_sample / elapsed,
+            "policy_std": float(self.model.log_std.exp().mean()),
+            "mcn_loss": mcn_loss,
+            "mcn_torque_rms_nm": mcn_rms,
+            **{k: float(v) for k, v in losses.items()},
+            **{k: float(np.mean([o["reward_terms"][k] for o in outs])) for k in outs[0]["reward_terms"]},
+        }
+        for code, name in enumerate(TERMINATION_REASONS[1:], start=1):
+            row[f"ended_{name}"] = int(np.sum(episodes[:, 2] == code)) if len(episodes) else 0
+        s.curve.append(row)
+        self._maybe_keep_best()
+        remaining = (c.iterations - s.iteration) * s.wall_s / s.iteration
+        self.log(
+            f"it {s.iteration:5d}/{c.iterations} ph{s.phase} | reward/step {row['mean_step_reward']:.3f} | "
+            f"ep len {row['mean_episode_length_s']:.2f}s | success {success:.2f} ({len(episodes)} ep) | "
+            f"{row['samples_per_s']:.0f} samples/s | std {row['policy_std']:.3f} | mcn {mcn_loss:.4f} | "
+            f"ETA {remaining / 60:.0f} min"
+        )
+
+    def _switch_to_method_2(self) -> None:
+        best = self.out / "best"
+        if (best / "controller.pt").exists():
+            self.load_networks(best)
+        self.state.phase = 2
+        self.state.best_success = -1.0
+        self.log(f"curriculum: method 2 from the best method-1 networks at iteration {self.state.iteration}")
+        self._start_pool()
+
+    def _maybe_keep_best(self) -> None:
+        s, c = self.state, self.config
+        window = [r for r in s.curve[-c.best_window :] if r["phase"] == s.phase and r["episodes"] > 0]
+        if len(window) < min(c.best_window, 5):
+            return
+        success = float(np.average([r["success_fraction"] for r in window], weights=[r["episodes"] for r in window]))
+        if success > s.best_success:
+            s.best_success = success
+            save_controller(self.out / "best", self.env_config(), self.ppo, self.model, self.norm, self.mcn)
+
+    def _write_curve(self) -> None:
+        if not self.state.curve:
+            return
+        path = self.out / CURVE_FILE
+        with path.open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(self.state.curve[0]))
+            w.writeheader()
+            w.writerows(self.state.curve)
+
+    def write_metadata(self, extra: dict | None = None) -> dict:
+        s = self.state
+        meta = {
+            "name": self.out.name,
+            "method": self.config.method,
+            "commit": git_commit(),
+            "iterations": s.iteration,
+            "transitions": s.transitions,
+            "physics_steps": s.transitions * round(600 / self.base_env_config.control_hz),
+            "wall_time_s": round(s.wall_s, 1),
+            "best_training_success": s.best_success,
+            "train_config": asdict(self.config),
+            "ppo_config": asdict(self.ppo),
+            "env_config": config_to_dict(self.env_config()),
+            "mcn": self.mcn_report,
+            **(extra or {}),
+        }
+        (self.out / "metadata.json").write_text(json.dumps(meta, indent=2))
+        return meta
+
+
+def curve_html(curve: list[dict], title: str) -> str:
+    import plotly.graph_objects as go
+    from plotly.subplots import make_subplots
+
+    x = [r["transitions"] for r in curve]
+    fig = make_subplots(
+        rows=3,
+        cols=1,
+        shared_xaxes=True,
+        subplot_titles=("success fraction", "mean episode length (s)", "mean reward per step"),
+    )
+    fig.add_trace(go.Scatter(x=x, y=[r["success_fraction"] for r in curve], name="success"), 1, 1)
+    fig.add_trace(go.Scatter(x=x, y=[r["mean_episode_length_s"] for r in curve], name="episode length"), 2, 1)
+    fig.add_trace(go.Scatter(x=x, y=[r["mean_step_reward"] for r in curve], name="reward"), 3, 1)
+    fig.update_xaxes(title_text="policy transitions", row=3, col=1)
+    fig.update_layout(title=f"training curve: {title}", height=800, showlegend=False)
+    return fig.to_html(include_plotlyjs=True, full_html=True)
+
+
+def train(out: Path, config: TrainConfig, resume: bool = False, init_from: Path | None = None, log=print) -> dict:
+    """Train (or resume) into `out`; save the final networks as the controller, keep `best/`."""
+    if resume and (out / CHECKPOINT_FILE).exists():
+        trainer = Trainer.resume(out, config.iterations, log)
+    else:
+        trainer = Trainer(out, config, init_from=init_from, log=log)
+    trainer.run()
+    if trainer.state.curve:
+        (out / "curve.html").write_text(curve_html(trainer.state.curve, out.name))
+    best = out / "best" / "controller.pt"
+    if best.exists():
+        (out / "controller.pt").write_bytes(best.read_bytes())
+    else:
+        save_controller(out, trainer.env_config(), trainer.ppo, trainer.model, trainer.norm, trainer.mcn)
+    return trainer.write_metadata()

@@ -25,7 +25,10 @@ from engine.pd import stable_pd_torques
 from engine.rewards import RewardConfig, reward_terms
 from engine.rsi import InitialStateDistribution, initialise_state
 
-TERMINATION_REASONS = ("none", "fall", "slide", "lift", "nonfinite", "time_limit")
+TERMINATION_REASONS = ("none", "fall", "slide", "lift", "nonfinite", "time_limit", "settled")
+"""Why an episode ended. `settled` is only used by trial runners that stop a trial early once it has come
+to rest (see engine.episodes); training and the 10-s success criterion use `time_limit`."""
+SUCCESS_REASONS = (TERMINATION_REASONS.index("time_limit"), TERMINATION_REASONS.index("settled"))
 TARGET_ANKLE = np.radians(5.56)
 
 
@@ -275,6 +278,10 @@ class BatchedBalanceEnv:
         reason = np.select([~finite, fall, slide, lift], [4, 1, 2, 3], 0)
         for code in np.unique(reason[reason > 0]):
             self._end(ids[reason == code], int(code))
+
+    def end(self, ids: np.ndarray, reason: str) -> None:
+        """End the given live environments now with the named reason (one of TERMINATION_REASONS)."""
+        self._end(np.asarray(ids, dtype=int), TERMINATION_REASONS.index(reason))
 
     def _end(self, ids: np.ndarray, reason: int) -> None:
         self.reason[ids] = reason

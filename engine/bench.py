@@ -1,4 +1,4 @@
-"""`balance bench sim`: physics throughput, open loop and closed loop, on one and on both cores."""
+"""`balance bench sim` and `balance bench train`: physics and training-loop throughput on one and both cores."""
 
 from __future__ import annotations
 
@@ -82,4 +82,86 @@ def bench_sim(n_envs: int = 64, seconds: float = 5.0, coordinator: str = "mcn") 
         "n_envs_per_process": n_envs,
         "coordinator": "MCN-sized MLP 512-256-256 (untrained)" if coordinator == "mcn" else "exact bounded LSQ",
         "cpu_count": os.cpu_count(),
+    }
+
+
+def bench_train(iterations: int = 5, envs_per_worker: int = 16) -> dict:
+    """Whole-loop throughput of `balance train` on both cores, with and without the MCN updates.
+
+    Each variant runs `iterations` PPO iterations after a short MCN pre-training (not timed); the figures
+    come from the iterations' own wall time, so sampling, PPO epochs and MCN steps are all inside.
+    """
+    import tempfile
+    from pathlib import Path
+
+    from engine.train import TrainConfig, Trainer
+
+    result: dict = {"iterations": iterations, "workers": 2, "envs_per_worker": envs_per_worker}
+    for label, mcn_steps in (("with_mcn_updates", 48), ("without_mcn_updates", 0)):
+        config = TrainConfig(
+            iterations=iterations,
+            envs_per_worker=envs_per_worker,
+            mcn_pretrain_transitions=512,
+            mcn_pretrain_steps=20,
+            mcn_steps_per_iteration=mcn_steps,
+            checkpoint_every=10**6,
+        )
+        with tempfile.TemporaryDirectory() as tmp:
+            trainer = Trainer(Path(tmp), config, log=lambda *_: None)
+            state = trainer.run()
+        substeps = round(600 / trainer.base_env_config.control_hz)
+        per_s = state.transitions / state.wall_s
+        result[label] = {
+            "policy_transitions_per_s": round(per_s),
+            "physics_steps_per_s": round(per_s * substeps),
+            "sampling_share": round(float(np.mean([r["sampling_share"] for r in state.curve])), 3),
+        }
+    return result
+
+
+def bench_margins(region_json: dict, states: int = 1_000_000, seed: int = 0) -> dict:
+    """BR-margin queries per second on one core for a region.json's BR."""
+    _one_thread()
+    from engine.region.geometry import from_geojson
+    from engine.region.margins import RegionMargin
+
+    omega = region_json["figures"]["omega_per_s"]
+    region = from_geojson(region_json["polygons"]["br"])
+    start = time.perf_counter()
+    prepared = RegionMargin.build(region, omega)
+    build_s = time.perf_counter() - start
+    lo_x, lo_y, hi_x, hi_y = region.bounds
+    pad_x, pad_y = 0.5 * (hi_x - lo_x), 0.5 * (hi_y - lo_y)
+    query = np.random.default_rng(seed).uniform([lo_x - pad_x, lo_y - pad_y], [hi_x + pad_x, hi_y + pad_y], (states, 2))
+    start = time.perf_counter()
+    prepared.signed_distance(query)
+    query_s = time.perf_counter() - start
+    return {"states": states, "states_per_s": round(states / query_s), "prepare_s": round(build_s, 3)}
+
+
+def bench_region(controller: str = "trained/method1", trials: int = 1000, seed: int = 0) -> dict:
+    """Dense and adaptive region timings on both cores, against raw mujoco.rollout on two threads."""
+    from engine.region.run import compute_region
+
+    start = time.perf_counter()
+    dense = compute_region(controller, trials, seed)
+    dense_s = time.perf_counter() - start
+    physics_steps = float(np.sum(dense["trials"].end_time)) * 600.0
+    raw_two = max(raw_rollout_throughput(batch=64, threads=2, seed=s) for s in range(2))
+    start = time.perf_counter()
+    adaptive = compute_region(controller, 0, seed, strategy="adaptive")
+    adaptive_s = time.perf_counter() - start
+    dense_rate = physics_steps / dense_s
+    return {
+        "controller": controller,
+        "dense_trials": trials,
+        "dense_wall_s": round(dense_s, 1),
+        "dense_trials_per_s": round(trials / dense_s, 2),
+        "dense_physics_steps_per_s": round(dense_rate),
+        "raw_rollout_two_threads_steps_per_s": round(raw_two),
+        "dense_over_raw": round(dense_rate / raw_two, 3),
+        "projected_10000_trials_min": round(10000 / (trials / dense_s) / 60, 1),
+        "adaptive_wall_s": round(adaptive_s, 1),
+        "adaptive_simulations": adaptive["json"]["figures"]["trials"],
+        "margins": bench_margins(dense["json"]),
     }

@@ -101,6 +101,49 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_region(args: argparse.Namespace) -> int:
+    from engine.profiles import MuscleProfile
+    from engine.region.run import compute_region, write_region
+
+    profile = load_profile(args.profile) if args.profile else MuscleProfile()
+    result = compute_region(args.controller, args.trials, args.seed, profile, args.strategy, args.workers)
+    paths = write_region(Path(args.out), result)
+    _print({**result["json"]["figures"], **{k: str(v) for k, v in paths.items()}}, args.json)
+    return 0
+
+
+def load_profile(path: str):
+    from pydantic import ValidationError
+
+    from engine.profiles import MuscleProfile
+
+    try:
+        return MuscleProfile.model_validate_json(Path(path).read_text())
+    except ValidationError as e:
+        raise SystemExit(f"--profile {path}: {e}") from None
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from engine.analyses import paper_report
+
+    regions = {}
+    for item in args.region or []:
+        label, _, path = item.partition("=")
+        if not path:
+            raise SystemExit(f"--region expects LABEL=PATH/region.json, got {item!r}")
+        regions[label.replace("_", " ")] = Path(path)
+    result = paper_report(args.controller, Path(args.out), regions, args.seed, args.successes)
+    _print({"out": str(Path(args.out) / "report.html"), "leans": result["leans"]}, args.json)
+    return 0
+
+
+def cmd_bench_region(args: argparse.Namespace) -> int:
+    from engine.bench import bench_region
+
+    _print(bench_region(args.controller, args.trials, args.seed), args.json)
+    return 0
+
+
 def cmd_bench_train(args: argparse.Namespace) -> int:
     from engine.bench import bench_train
 
@@ -184,6 +227,26 @@ def parser() -> argparse.ArgumentParser:
     ev.add_argument("--json", action="store_true")
     ev.set_defaults(fn=cmd_evaluate)
 
+    rg = sub.add_parser("region", help="balance region (PBR and BR) of a controller for a subject profile")
+    rg.add_argument("--controller", required=True, help="trained/NAME or 'baseline'")
+    rg.add_argument("--trials", type=_int_range(10, 10**6, "--trials"), default=10000)
+    rg.add_argument("--seed", type=int, default=0)
+    rg.add_argument("--profile", help="JSON muscle profile (strength and time-constant scales)")
+    rg.add_argument("--strategy", choices=["dense", "adaptive"], default="dense")
+    rg.add_argument("--workers", type=_int_range(1, 64, "--workers"), default=2)
+    rg.add_argument("--out", required=True)
+    rg.add_argument("--json", action="store_true")
+    rg.set_defaults(fn=cmd_region)
+
+    rp = sub.add_parser("report", help="the paper's analyses for a controller, as one HTML page")
+    rp.add_argument("--controller", required=True)
+    rp.add_argument("--out", required=True)
+    rp.add_argument("--region", action="append", help="LABEL=DIR/region.json, e.g. method_1=regions/m1/region.json")
+    rp.add_argument("--successes", type=_int_range(1, 10000, "--successes"), default=100)
+    rp.add_argument("--seed", type=int, default=0)
+    rp.add_argument("--json", action="store_true")
+    rp.set_defaults(fn=cmd_report)
+
     bench = sub.add_parser("bench", help="benchmarks").add_subparsers(dest="bench_command", required=True)
     bs = bench.add_parser("sim", help="physics throughput, open and closed loop, one and two cores")
     bs.add_argument("--envs", type=int, default=64)
@@ -196,6 +259,12 @@ def parser() -> argparse.ArgumentParser:
     bt.add_argument("--envs-per-worker", type=_int_range(1, 1024, "--envs-per-worker"), default=16)
     bt.add_argument("--json", action="store_true")
     bt.set_defaults(fn=cmd_bench_train)
+    br = bench.add_parser("region", help="dense and adaptive region timings, BR margins per second")
+    br.add_argument("--controller", default="trained/method1")
+    br.add_argument("--trials", type=_int_range(50, 10**5, "--trials"), default=1000)
+    br.add_argument("--seed", type=int, default=0)
+    br.add_argument("--json", action="store_true")
+    br.set_defaults(fn=cmd_bench_region)
     return p
 
 

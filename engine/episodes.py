@@ -7,11 +7,12 @@ paper's analyses all call `run_trials`.
 from __future__ import annotations
 
 import multiprocessing as mp
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from engine.balance_env import TERMINATION_REASONS
+from engine.balance_env import SUCCESS_REASONS
 from engine.controller import Controller, load_controller, make_env
 from engine.muscles import MuscleParameters
 
@@ -29,11 +30,13 @@ class TrialBatch:
     final_joints: np.ndarray  # (K, 7) rad: pelvis tilt, hip, knee, ankle right, then left
     final_com: np.ndarray  # (K, 2)
     settle_time: np.ndarray  # (K,) s; NaN when the trial never settled
-    trajectories: list[np.ndarray] | None  # K arrays (T_k, 3): time, COM x, COM v at the control rate
+    trajectories: list[np.ndarray] | None
+    """K arrays (T_k, 3) at the control rate: time, COM x, COM v; with full histories (T_k, 28): then the
+    7 joint angles (rad, JOINT order of final_joints) and the 18 muscle activations."""
 
     @property
     def success(self) -> np.ndarray:
-        return self.reason == TERMINATION_REASONS.index("time_limit")
+        return np.isin(self.reason, SUCCESS_REASONS)
 
     @staticmethod
     def concatenate(parts: list[TrialBatch]) -> TrialBatch:
@@ -72,13 +75,21 @@ def run_trials(
     muscles: MuscleParameters | None = None,
     keep_trajectories: bool = False,
     seed: int = 0,
+    rest_exit_s: float | None = None,
+    full_history: bool = False,
 ) -> TrialBatch:
-    """Run one episode per row of initial_ankle (K, 2) with the controller, n_envs at a time."""
+    """Run one episode per row of initial_ankle (K, 2) with the controller, n_envs at a time.
+
+    rest_exit_s: when set, a trial whose COM speed stays under SETTLE_SPEED for this long ends early as
+    `settled`, counted as a success: the controller is a time-invariant feedback law and the COM has come
+    to rest near its attractor. The agreement of this rule with full 10-s trials is measured by
+    `balance bench region` and reported in the README. None runs every trial to the end.
+    """
     initial_ankle = np.asarray(initial_ankle, dtype=float).reshape(-1, 2)
     parts = []
     for start in range(0, len(initial_ankle), n_envs):
         chunk = initial_ankle[start : start + n_envs]
-        parts.append(_run_chunk(controller, chunk, muscles, keep_trajectories, seed + start))
+        parts.append(_run_chunk(controller, chunk, muscles, keep_trajectories, seed + start, rest_exit_s, full_history))
     return TrialBatch.concatenate(parts)
 
 
@@ -88,22 +99,38 @@ def _run_chunk(
     muscles: MuscleParameters | None,
     keep_trajectories: bool,
     seed: int,
+    rest_exit_s: float | None,
+    full_history: bool = False,
 ) -> TrialBatch:
     k = len(initial_ankle)
+    rest_steps = None if rest_exit_s is None else max(1, round(rest_exit_s * controller.env_config.control_hz))
+    at_rest = np.zeros(k, dtype=int)
     env = make_env(controller, k, seed=seed, muscles=muscles)
     obs = env.reset(initial_ankle=initial_ankle)
     com0 = env.com_state()
-    rows = [np.column_stack([np.zeros(k), com0])]
+
+    def row(time: np.ndarray, com: np.ndarray) -> np.ndarray:
+        if full_history:
+            return np.column_stack([time, com, env.joint_angles(), env.activation])
+        return np.column_stack([time, com])
+
+    rows = [row(np.zeros(k), com0)]
     final_joints = env.joint_angles()
     final_com = com0.copy()
     while env.alive.any():
         live = env.alive.copy()
         obs, _, _, _, info = env.step(controller.targets(obs))
         com = env.com_state()
-        rows.append(np.column_stack([info["time"], com]))
+        rows.append(row(info["time"], com))
         final_joints[live] = env.joint_angles()[live]
         final_com[live] = com[live]
         rows[-1][~live] = np.nan
+        if rest_steps is not None:
+            resting = np.abs(com[:, 1]) < SETTLE_SPEED
+            at_rest = np.where(resting & env.alive, at_rest + 1, 0)
+            done = np.flatnonzero(env.alive & (at_rest >= rest_steps))
+            if done.size:
+                env.end(done, "settled")
     series = np.stack(rows, axis=1)  # (k, T, 3), NaN after the end
     trajectories = [s[~np.isnan(s[:, 0])] for s in series]
     settle = np.array([settle_time(t[:, 0], t[:, 2]) for t in trajectories])
@@ -119,12 +146,84 @@ def _run_chunk(
     )
 
 
-def _trials_worker(args: tuple) -> TrialBatch:
+_WORKER: dict = {}
+
+
+def _init_worker(spec: str, muscles: MuscleParameters | None) -> None:
     import torch
 
     torch.set_num_threads(1)
-    spec, initial_ankle, n_envs, muscles, keep, seed = args
-    return run_trials(load_controller(spec), initial_ankle, n_envs, muscles, keep, seed)
+    _WORKER["controller"] = load_controller(spec)
+    _WORKER["muscles"] = muscles
+
+
+def _run_in_worker(args: tuple) -> TrialBatch:
+    initial_ankle, n_envs, keep, seed, rest_exit_s, full = args
+    return run_trials(_WORKER["controller"], initial_ankle, n_envs, _WORKER["muscles"], keep, seed, rest_exit_s, full)
+
+
+class TrialRunner:
+    """Runs batches of trials of one controller (and muscle profile) on `workers` spawned processes.
+
+    The processes load the controller once and stay up between calls (a boundary search calls it once
+    per bisection round). Use as a context manager. This is the engine's executor interface: anything
+    that can map `run` over chunks of initial states (a process pool here, a cluster later) fits it.
+    """
+
+    def __init__(
+        self,
+        spec: str,
+        workers: int = 2,
+        n_envs: int = 32,
+        muscles: MuscleParameters | None = None,
+        rest_exit_s: float | None = None,
+    ):
+        self.spec, self.workers, self.n_envs = str(spec), workers, n_envs
+        self.muscles, self.rest_exit_s = muscles, rest_exit_s
+        self._pool = None
+        self._local = None
+
+    def __enter__(self) -> TrialRunner:
+        if self.workers > 1:
+            self._pool = mp.get_context("spawn").Pool(self.workers, _init_worker, (self.spec, self.muscles))
+        else:
+            self._local = load_controller(self.spec)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._pool is not None:
+            self._pool.terminate()
+            self._pool.join()
+            self._pool = None
+
+    def run(
+        self,
+        initial_ankle: np.ndarray,
+        keep_trajectories: bool = False,
+        seed: int = 0,
+        progress: Callable[[int, int], None] | None = None,
+        full_history: bool = False,
+    ) -> TrialBatch:
+        """One trial per row of initial_ankle (K, 2), results in the same order."""
+        initial_ankle = np.asarray(initial_ankle, dtype=float).reshape(-1, 2)
+        if self._pool is None:
+            controller = self._local or load_controller(self.spec)
+            return run_trials(
+                controller, initial_ankle, self.n_envs, self.muscles, keep_trajectories, seed, self.rest_exit_s
+            )
+        # Chunks no larger than n_envs and at least one per worker, so both cores stay busy.
+        size = max(1, min(self.n_envs, -(-len(initial_ankle) // self.workers)))
+        chunks = [initial_ankle[i : i + size] for i in range(0, len(initial_ankle), size)]
+        jobs = [(c, size, keep_trajectories, seed + i * size, self.rest_exit_s, full_history)
+                for i, c in enumerate(chunks)]
+        parts = []
+        done = 0
+        for part in self._pool.imap(_run_in_worker, jobs, chunksize=1):
+            parts.append(part)
+            done += len(part.reason)
+            if progress is not None:
+                progress(done, len(initial_ankle))
+        return TrialBatch.concatenate(parts)
 
 
 def run_trials_parallel(
@@ -135,14 +234,8 @@ def run_trials_parallel(
     muscles: MuscleParameters | None = None,
     keep_trajectories: bool = False,
     seed: int = 0,
+    rest_exit_s: float | None = None,
 ) -> TrialBatch:
-    """run_trials over `workers` spawned processes; spec is a controller directory or 'baseline'."""
-    initial_ankle = np.asarray(initial_ankle, dtype=float).reshape(-1, 2)
-    if workers <= 1 or len(initial_ankle) <= n_envs:
-        return _trials_worker((spec, initial_ankle, n_envs, muscles, keep_trajectories, seed))
-    # Chunks of n_envs trials, dealt out so both processes finish at about the same time.
-    chunks = [initial_ankle[i : i + n_envs] for i in range(0, len(initial_ankle), n_envs)]
-    jobs = [(spec, c, n_envs, muscles, keep_trajectories, seed + i * n_envs) for i, c in enumerate(chunks)]
-    with mp.get_context("spawn").Pool(workers) as pool:
-        parts = pool.map(_trials_worker, jobs, chunksize=1)
-    return TrialBatch.concatenate(parts)
+    """One-off TrialRunner call; spec is a controller directory or 'baseline'."""
+    with TrialRunner(spec, workers, n_envs, muscles, rest_exit_s) as runner:
+        return runner.run(initial_ankle, keep_trajectories, seed)

@@ -342,7 +342,7 @@ class Trainer:
             "success_fraction": success,
             "samples_per_s": n_transitions / elapsed,
             "sampling_share": t_sample / elapsed,
-            "policy_std": float(self.model.log_std.exp().mean()),
+            "policy_std": self.model.log_std.exp().mean().item(),
             "mcn_loss": mcn_loss,
             "mcn_torque_rms_nm": mcn_rms,
             **{k: float(v) for k, v in losses.items()},

@@ -1,0 +1,1 @@
+"""Balance regions: dense and adaptive estimation, margins against a region, and their outputs."""

@@ -1,0 +1,133 @@
+"""Adaptive boundary search: bisection along rays in the normalised COM plane (x, v / omega).
+
+From the upright state (x_c, 0) rays go out in R directions; along each, bisection between a recovered
+radius and a failing one finds the boundary to r_max / 2^rounds. All rays' midpoints of one round run as
+one batch on both cores. Then rays are added between neighbours whose boundary points lie far apart
+(where the boundary bends or the region is thin) and bisected the same way. The region is the polygon
+through the boundary points in angle order: this assumes it is star-shaped about the upright state,
+which the dense regions of the paper and of this project are.
+
+Initial COM states are reached through Algorithm 1: COM x is a monotonic function of the ankle angle and
+COM velocity is linear in the ankle velocity, so a state (x, v) maps to one (angle, velocity) pair,
+looked up from a table built once per model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from shapely.geometry import Polygon
+
+from engine.balance_env import BatchedBalanceEnv
+from engine.episodes import TrialBatch, TrialRunner
+
+
+@dataclass(frozen=True)
+class StateMap:
+    """Algorithm 1's map between the ankle state and the initial COM state, tabulated over the angle."""
+
+    angle: np.ndarray  # (K,) rad
+    com_x: np.ndarray  # (K,) m, increasing
+    velocity_gain: np.ndarray  # (K,) COM velocity (m/s) per unit ankle velocity (rad/s)
+
+    @classmethod
+    def build(cls, lo: float = -0.35, hi: float = 0.55, n: int = 91) -> StateMap:
+        angle = np.linspace(lo, hi, n)
+        env = BatchedBalanceEnv(n)
+        env.reset(initial_ankle=np.column_stack([angle, np.ones(n)]))
+        com = env.com_state()
+        if np.any(np.diff(com[:, 0]) <= 0):
+            raise RuntimeError("COM x is not monotonic in the ankle angle over the tabulated range")
+        return cls(angle, com[:, 0], com[:, 1])
+
+    def ankle_states(self, com: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """COM states (N, 2) -> ankle states (N, 2) and a (N,) flag of those Algorithm 1 can reach."""
+        x, v = com[:, 0], com[:, 1]
+        reachable = (x >= self.com_x[0]) & (x <= self.com_x[-1])
+        angle = np.interp(x, self.com_x, self.angle)
+        gain = np.interp(x, self.com_x, self.velocity_gain)
+        return np.column_stack([angle, v / gain]), reachable
+
+    def com_states(self, ankle: np.ndarray) -> np.ndarray:
+        angle = ankle[:, 0]
+        return np.column_stack([np.interp(angle, self.angle, self.com_x),
+                                np.interp(angle, self.angle, self.velocity_gain) * ankle[:, 1]])
+
+
+@dataclass(frozen=True)
+class AdaptiveConfig:
+    """Ray bisection settings."""
+
+    rays: int = 32
+    """Directions of the first pass, evenly spaced."""
+    rounds: int = 6
+    """Bisection rounds per ray: resolution r_max / 2^rounds."""
+    r_max: float = 0.35
+    """Outer radius in the normalised plane (m), assumed to fail in every direction."""
+    extra_rays: int = 8
+    """At most this many rays added where neighbouring boundary points are far apart."""
+    centre_angle: float = 0.09745
+    """Ankle angle (rad) of the upright state the rays start from (the target posture)."""
+
+
+@dataclass(frozen=True)
+class AdaptiveResult:
+    region: Polygon  # in the (x, v) plane
+    boundary: np.ndarray  # (R, 2) boundary COM states (x, v), angle order
+    directions: np.ndarray  # (R,) ray angles (rad) in the normalised plane
+    radii: np.ndarray  # (R,) boundary radius (m): midpoint of the final bracket
+    trials: TrialBatch  # every simulated trial, in the order run
+    centre: np.ndarray  # (2,) COM state the rays start from
+    simulations: int
+
+
+def adaptive_region(
+    runner: TrialRunner, omega: float, config: AdaptiveConfig | None = None, state_map: StateMap | None = None
+) -> AdaptiveResult:
+    c = config or AdaptiveConfig()
+    smap = state_map or StateMap.build()
+    centre = smap.com_states(np.array([[c.centre_angle, 0.0]]))[0]
+    batches: list[TrialBatch] = []
+
+    def succeeds(com: np.ndarray) -> np.ndarray:
+        ankle, reachable = smap.ankle_states(com)
+        ok = np.zeros(len(com), dtype=bool)
+        if reachable.any():
+            batch = runner.run(ankle[reachable], seed=len(batches))
+            batches.append(batch)
+            ok[reachable] = batch.success
+        return ok
+
+    def bisect(directions: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        unit = np.column_stack([np.cos(directions), np.sin(directions) * omega])
+        for _ in range(c.rounds):
+            mid = 0.5 * (lo + hi)
+            ok = succeeds(centre + mid[:, None] * unit)
+            lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+        return 0.5 * (lo + hi)
+
+    directions = np.linspace(-np.pi, np.pi, c.rays, endpoint=False)
+    radii = bisect(directions, np.zeros(c.rays), np.full(c.rays, c.r_max))
+    if c.extra_rays:
+        points = _points(centre, directions, radii, omega, normalised=True)
+        gaps = np.linalg.norm(points - np.roll(points, -1, axis=0), axis=1)
+        worst = np.argsort(gaps)[::-1][: c.extra_rays]
+        worst = worst[gaps[worst] > 1.5 * np.median(gaps)]
+        if worst.size:
+            step = 2 * np.pi / c.rays
+            new_dirs = directions[worst] + step / 2
+            new_radii = bisect(new_dirs, np.zeros(worst.size), np.full(worst.size, c.r_max))
+            directions = np.concatenate([directions, new_dirs])
+            radii = np.concatenate([radii, new_radii])
+    order = np.argsort(directions)
+    directions, radii = directions[order], radii[order]
+    boundary = _points(centre, directions, radii, omega, normalised=False)
+    trials = TrialBatch.concatenate(batches)
+    return AdaptiveResult(Polygon(boundary), boundary, directions, radii, trials, centre, len(trials.reason))
+
+
+def _points(centre: np.ndarray, directions: np.ndarray, radii: np.ndarray, omega: float, normalised: bool) -> np.ndarray:
+    x = centre[0] + radii * np.cos(directions)
+    y = radii * np.sin(directions)
+    return np.column_stack([x, y if normalised else y * omega])

@@ -1,0 +1,144 @@
+"""`balance region`: a controller's balance region for a subject profile, dense or adaptive, written out.
+
+Outputs in the chosen directory: region.json (GeoJSON polygons, figures, provenance), trials.csv (every
+simulated trial) and region.html (the figure).
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from engine.balance_env import TERMINATION_REASONS
+from engine.controller import controller_hash
+from engine.episodes import TrialBatch, TrialRunner
+from engine.evaluate import sample_initial_states
+from engine.model.compiled import model_path
+from engine.profiles import MuscleProfile
+from engine.region.adaptive import AdaptiveConfig, adaptive_region
+from engine.region.dense import regions_from_trials
+from engine.region.figure import region_figure
+from engine.region.geometry import alpha_shape, iou, to_geojson
+from engine.train import git_commit, upright_omega
+
+REST_EXIT_S = 2.0  # trials at rest this long end early as successes (see engine.episodes.run_trials)
+
+
+def model_hash() -> str:
+    return hashlib.sha256(model_path("planar").read_bytes()).hexdigest()
+
+
+def compute_region(
+    controller: str,
+    trials: int,
+    seed: int,
+    profile: MuscleProfile | None = None,
+    strategy: str = "dense",
+    workers: int = 2,
+    adaptive: AdaptiveConfig | None = None,
+    rest_exit_s: float | None = REST_EXIT_S,
+    progress: Callable[[float, str], None] | None = None,
+) -> dict:
+    """Run the trials and build the regions; returns {"json": ..., "trials": TrialBatch, "figure": Figure}."""
+    profile = profile or MuscleProfile()
+    omega = upright_omega()
+    muscles = None if profile.is_healthy() else profile.muscles()
+    start = time.perf_counter()
+    report = progress or (lambda fraction, message: None)
+    with TrialRunner(controller, workers, 32, muscles, rest_exit_s) as runner:
+        if strategy == "dense":
+            initial = sample_initial_states(trials, seed)
+            batch = runner.run(initial, keep_trajectories=True, seed=seed,
+                               progress=lambda done, total: report(done / total, f"{done}/{total} trials"))
+            regions = regions_from_trials(batch, omega, seed)
+            figures = regions.figures
+            polygons = {"pbr": to_geojson(regions.pbr), "br": to_geojson(regions.br),
+                        "coverage": to_geojson(regions.coverage)}
+            figure = region_figure(batch.initial_com, batch.success, regions.pbr, regions.br,
+                                   [batch.trajectories[i] for i in regions.trajectory_trials], omega,
+                                   f"balance region: {Path(controller).name}")
+        elif strategy == "adaptive":
+            result = adaptive_region(runner, omega, adaptive)
+            batch = result.trials
+            report(1.0, f"{result.simulations} trials")
+            region = result.region
+            figures = {
+                "trials": result.simulations,
+                "successes": int(batch.success.sum()),
+                "adaptive_area": float(region.area),
+                "adaptive_area_normalised_m2": float(region.area / omega),
+                "area_units": "m * m/s in the (x, v) plane",
+                "rays": len(result.directions),
+                "centre_com": result.centre.tolist(),
+                "omega_per_s": omega,
+                "pbr_from_adaptive_trials_area": float(alpha_shape(batch.initial_com[batch.success]).area),
+            }
+            polygons = {"adaptive": to_geojson(region), "br": to_geojson(region)}
+            figure = region_figure(batch.initial_com, batch.success, alpha_shape(batch.initial_com[batch.success]),
+                                   region, [], omega, f"adaptive balance region: {Path(controller).name}", region)
+        else:
+            raise ValueError(f"strategy must be 'dense' or 'adaptive', got {strategy!r}")
+    figures["wall_time_s"] = round(time.perf_counter() - start, 2)
+    figures["early_rest_exit_s"] = rest_exit_s
+    payload = {
+        "strategy": strategy,
+        "polygons": polygons,
+        "figures": figures,
+        "provenance": {
+            "controller": str(controller),
+            "controller_sha256": controller_hash(controller),
+            "model_sha256": model_hash(),
+            "profile": profile.model_dump(),
+            "seed": seed,
+            "code_version": git_commit(),
+        },
+    }
+    return {"json": payload, "trials": batch, "figure": figure}
+
+
+def write_region(out: Path, result: dict) -> dict[str, Path]:
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"json": out / "region.json", "trials": out / "trials.csv", "html": out / "region.html"}
+    write_trials_csv(paths["trials"], result["trials"])
+    result["figure"].write_html(paths["html"], include_plotlyjs=True, full_html=True)
+    tmp = paths["json"].with_suffix(".tmp")
+    tmp.write_text(json.dumps(result["json"], indent=2))
+    tmp.replace(paths["json"])
+    return paths
+
+
+TRIAL_COLUMNS = ("trial", "initial_ankle_rad", "initial_ankle_velocity_rad_s", "com_x_m", "com_v_m_s", "success",
+                 "reason", "end_time_s")
+
+
+def write_trials_csv(path: Path, trials: TrialBatch) -> None:
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(TRIAL_COLUMNS)
+        for i in range(len(trials.reason)):
+            w.writerow([i, f"{trials.initial_ankle[i, 0]:.6f}", f"{trials.initial_ankle[i, 1]:.6f}",
+                        f"{trials.initial_com[i, 0]:.6f}", f"{trials.initial_com[i, 1]:.6f}",
+                        int(trials.success[i]), TERMINATION_REASONS[int(trials.reason[i])],
+                        f"{trials.end_time[i]:.4f}"])
+
+
+def compare_adaptive_with_dense(dense_json: dict, adaptive_json: dict) -> dict:
+    """IoU of the adaptive region with the dense PBR, both clipped to the dense trials' coverage."""
+    from engine.region.geometry import from_geojson
+
+    coverage = from_geojson(dense_json["polygons"]["coverage"])
+    pbr = from_geojson(dense_json["polygons"]["pbr"])
+    adaptive = from_geojson(adaptive_json["polygons"]["adaptive"])
+    return {
+        "iou_clipped": iou(pbr.intersection(coverage), adaptive.intersection(coverage)),
+        "iou_unclipped": iou(pbr, adaptive),
+        "simulation_ratio": adaptive_json["figures"]["trials"] / dense_json["figures"]["trials"],
+        "adaptive_area": adaptive.area,
+        "dense_pbr_area": pbr.area,
+    }

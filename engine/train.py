@@ -111,6 +111,7 @@ class TrainState:
     phase: int = 1
     best_success: float = -1.0
     curve: list[dict] = field(default_factory=list)
+    commits: list[str] = field(default_factory=list)  # code version of each run (the first, then resumes)
 
 
 def git_commit() -> str:
@@ -228,6 +229,8 @@ class Trainer:
     def run(self) -> TrainState:
         signal.signal(signal.SIGTERM, self.request_stop)
         signal.signal(signal.SIGINT, self.request_stop)
+        (self.out / STOP_FILE).unlink(missing_ok=True)  # a stop file left by the previous run
+        self.state.commits.append(git_commit())
         fresh = self.state.iteration == 0
         if fresh and self.init_from is not None:
             self.load_networks(self.init_from)
@@ -246,11 +249,23 @@ class Trainer:
                 self.iterate()
                 if self.state.iteration % self.config.checkpoint_every == 0:
                     self.save_checkpoint()
+            self.check_mcn()
         finally:
             self.save_checkpoint()
             if self.pool is not None:
                 self.pool.close()
         return self.state
+
+    def check_mcn(self, steps: int = 16) -> None:
+        """Torque-tracking error of the current MCN against the exact solver, on fresh held-out states
+        visited by the current policy (never in the MCN's buffer)."""
+        assert self.pool is not None
+        request = RolloutRequest(steps, self.model.state_dict(), self.norm.state_dict(), self.mcn.state_dict(), True)
+        parts = [o["coordination"] for o in self.pool.rollout(request) if o["coordination"] is not None]
+        if parts:
+            A, b, tau = (np.concatenate([p[j] for p in parts]) for j in range(3))
+            self.mcn_report["final_held_out"] = tracking_error(self.mcn, A, b, tau)
+            self.mcn.train()
 
     def pretrain_mcn(self) -> None:
         assert self.pool is not None
@@ -393,7 +408,8 @@ class Trainer:
         meta = {
             "name": self.out.name,
             "method": self.config.method,
-            "commit": git_commit(),
+            "commit": s.commits[0] if s.commits else git_commit(),
+            "commits": s.commits,
             "iterations": s.iteration,
             "transitions": s.transitions,
             "physics_steps": s.transitions * round(600 / self.base_env_config.control_hz),

@@ -1,11 +1,17 @@
-# The engine (and, once it lands, the service) on a plain Python 3.11 image.
+# The balance service (API, dashboard and job workers) on a plain Python 3.11 image, CPU torch.
 FROM python:3.11-slim
 WORKDIR /srv/balance
-COPY pyproject.toml README.md ./
+ENV PYTHONUNBUFFERED=1 OMP_NUM_THREADS=1 \
+    BALANCE_DATA_DIR=/var/lib/balance BALANCE_TRAINED_DIR=/srv/balance/trained
+RUN pip install --no-cache-dir torch==2.13.0 --index-url https://download.pytorch.org/whl/cpu
+COPY pyproject.toml README.md alembic.ini ./
 COPY engine engine
 COPY app app
 COPY models models
-RUN pip install --no-cache-dir torch==2.13.0 --index-url https://download.pytorch.org/whl/cpu \
-    && pip install --no-cache-dir .
+COPY migrations migrations
+COPY trained trained
+RUN pip install --no-cache-dir .
+VOLUME /var/lib/balance
+EXPOSE 8000
 ENTRYPOINT ["balance"]
-CMD ["model", "report"]
+CMD ["serve", "--host", "0.0.0.0"]

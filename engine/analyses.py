@@ -24,16 +24,36 @@ from engine.model.compiled import MUSCLE_NAMES, SIDES
 from engine.rsi import InitialStateDistribution
 
 PAPER_TABLE_2 = {  # mean, SD; degrees and metres
-    "pelvis_tilt_deg": {"method 1": (-3.388, 3.879), "method 2": (-8.663, 2.782), "method 3": (-9.162, 2.668),
-                        "experimental": (-2.885, 3.059)},
-    "hip_deg": {"method 1": (-0.606, 1.136), "method 2": (3.265, 1.493), "method 3": (1.896, 0.688),
-                "experimental": (-6.750, 3.543)},
-    "knee_deg": {"method 1": (-1.436, 4.093), "method 2": (-4.560, 1.070), "method 3": (-0.261, 1.726),
-                 "experimental": (0.763, 4.327)},
-    "ankle_deg": {"method 1": (5.971, 1.541), "method 2": (10.421, 1.404), "method 3": (8.103, 0.500),
-                  "experimental": (5.289, 2.110)},
-    "com_x_m": {"method 1": (0.049, 0.023), "method 2": (0.108, 0.033), "method 3": (0.104, 0.023),
-                "experimental": (0.0302, 0.0155)},
+    "pelvis_tilt_deg": {
+        "method 1": (-3.388, 3.879),
+        "method 2": (-8.663, 2.782),
+        "method 3": (-9.162, 2.668),
+        "experimental": (-2.885, 3.059),
+    },
+    "hip_deg": {
+        "method 1": (-0.606, 1.136),
+        "method 2": (3.265, 1.493),
+        "method 3": (1.896, 0.688),
+        "experimental": (-6.750, 3.543),
+    },
+    "knee_deg": {
+        "method 1": (-1.436, 4.093),
+        "method 2": (-4.560, 1.070),
+        "method 3": (-0.261, 1.726),
+        "experimental": (0.763, 4.327),
+    },
+    "ankle_deg": {
+        "method 1": (5.971, 1.541),
+        "method 2": (10.421, 1.404),
+        "method 3": (8.103, 0.500),
+        "experimental": (5.289, 2.110),
+    },
+    "com_x_m": {
+        "method 1": (0.049, 0.023),
+        "method 2": (0.108, 0.033),
+        "method 3": (0.104, 0.023),
+        "experimental": (0.0302, 0.0155),
+    },
 }
 PAPER_REGIONS = {  # overall success rate, successes inside the PBR, internal success rate
     "method 1": {"success_rate": 0.5959, "pbr_successes": 5959, "internal_success_rate": 0.9877},
@@ -45,14 +65,24 @@ JOINTS = ("pelvis_tilt", "hip_r", "knee_r", "ankle_r", "hip_l", "knee_l", "ankle
 ACTIVATIONS = tuple(f"{m}_{s}" for s in SIDES for m in MUSCLE_NAMES)
 
 
-def successful_trials(runner: TrialRunner, distribution: InitialStateDistribution, wanted: int, seed: int,
-                      full_history: bool, max_rounds: int = 5) -> tuple[TrialBatch, int]:
+def successful_trials(
+    runner: TrialRunner,
+    distribution: InitialStateDistribution,
+    wanted: int,
+    seed: int,
+    full_history: bool,
+    max_rounds: int = 5,
+) -> tuple[TrialBatch, int]:
     """Run trials from the distribution until `wanted` succeed; returns the successes and trials run."""
     parts, successes, run = [], 0, 0
     for round_ in range(max_rounds):
         n = max(16, int((wanted - successes) / max(successes / run, 0.2) * 1.2)) if run else int(wanted * 1.3)
-        batch = runner.run(sample_initial_states(n, seed + 7919 * round_, distribution), keep_trajectories=True,
-                           seed=seed + round_, full_history=full_history)
+        batch = runner.run(
+            sample_initial_states(n, seed + 7919 * round_, distribution),
+            keep_trajectories=True,
+            seed=seed + round_,
+            full_history=full_history,
+        )
         parts.append(batch)
         successes += int(batch.success.sum())
         run += n
@@ -65,8 +95,12 @@ def successful_trials(runner: TrialRunner, distribution: InitialStateDistributio
 
 def _select(batch: TrialBatch, idx: np.ndarray) -> TrialBatch:
     return TrialBatch(
-        initial_ankle=batch.initial_ankle[idx], initial_com=batch.initial_com[idx], reason=batch.reason[idx],
-        end_time=batch.end_time[idx], final_joints=batch.final_joints[idx], final_com=batch.final_com[idx],
+        initial_ankle=batch.initial_ankle[idx],
+        initial_com=batch.initial_com[idx],
+        reason=batch.reason[idx],
+        end_time=batch.end_time[idx],
+        final_joints=batch.final_joints[idx],
+        final_com=batch.final_com[idx],
         settle_time=batch.settle_time[idx],
         trajectories=[batch.trajectories[i] for i in idx] if batch.trajectories is not None else None,
     )
@@ -82,15 +116,52 @@ def mean_history(trials: TrialBatch) -> tuple[np.ndarray, np.ndarray, np.ndarray
 
 def lean_figure(trials: TrialBatch, title: str) -> go.Figure:
     time, mean, sd = mean_history(trials)
-    fig = make_subplots(rows=2, cols=2, subplot_titles=("COM trajectories", "COM state (mean +- SD)",
-                                                        "joint angles (deg, mean +- SD)", "activations (mean)"))
+    fig = make_subplots(
+        rows=2,
+        cols=2,
+        subplot_titles=(
+            "COM trajectories",
+            "COM state (mean +- SD)",
+            "joint angles (deg, mean +- SD)",
+            "activations (mean)",
+        ),
+    )
     for k, t in enumerate(trials.trajectories or []):
-        fig.add_trace(go.Scattergl(x=t[:, 1], y=t[:, 2], mode="lines", line={"width": 1, "color": "lightsteelblue"},
-                                   showlegend=k == 0, name="trajectory", legendgroup="t"), 1, 1)
-    fig.add_trace(go.Scatter(x=trials.initial_com[:, 0], y=trials.initial_com[:, 1], mode="markers",
-                             marker={"color": "red", "size": 4}, name="start"), 1, 1)
-    fig.add_trace(go.Scatter(x=trials.final_com[:, 0], y=trials.final_com[:, 1], mode="markers",
-                             marker={"color": "blue", "size": 4}, name="end"), 1, 1)
+        fig.add_trace(
+            go.Scattergl(
+                x=t[:, 1],
+                y=t[:, 2],
+                mode="lines",
+                line={"width": 1, "color": "lightsteelblue"},
+                showlegend=k == 0,
+                name="trajectory",
+                legendgroup="t",
+            ),
+            1,
+            1,
+        )
+    fig.add_trace(
+        go.Scatter(
+            x=trials.initial_com[:, 0],
+            y=trials.initial_com[:, 1],
+            mode="markers",
+            marker={"color": "red", "size": 4},
+            name="start",
+        ),
+        1,
+        1,
+    )
+    fig.add_trace(
+        go.Scatter(
+            x=trials.final_com[:, 0],
+            y=trials.final_com[:, 1],
+            mode="markers",
+            marker={"color": "blue", "size": 4},
+            name="end",
+        ),
+        1,
+        1,
+    )
     for j, name in enumerate(("com_x (m)", "com_vel_x (m/s)")):
         _band(fig, time, mean[:, j], sd[:, j], name, 1, 2)
     for j, name in enumerate(JOINTS[:4]):
@@ -106,20 +177,38 @@ def lean_figure(trials: TrialBatch, title: str) -> go.Figure:
 
 
 def _band(fig: go.Figure, t: np.ndarray, m: np.ndarray, s: np.ndarray, name: str, row: int, col: int) -> None:
-    fig.add_trace(go.Scatter(x=np.concatenate([t, t[::-1]]), y=np.concatenate([m + s, (m - s)[::-1]]), fill="toself",
-                             line={"width": 0}, opacity=0.25, showlegend=False, hoverinfo="skip"), row, col)
+    fig.add_trace(
+        go.Scatter(
+            x=np.concatenate([t, t[::-1]]),
+            y=np.concatenate([m + s, (m - s)[::-1]]),
+            fill="toself",
+            line={"width": 0},
+            opacity=0.25,
+            showlegend=False,
+            hoverinfo="skip",
+        ),
+        row,
+        col,
+    )
     fig.add_trace(go.Scatter(x=t, y=m, mode="lines", name=name), row, col)
 
 
-def paper_report(controller: str, out: Path, region_files: dict[str, Path] | None = None, seed: int = 0,
-                 successes: int = 100, workers: int = 2) -> dict:
+def paper_report(
+    controller: str,
+    out: Path,
+    region_files: dict[str, Path] | None = None,
+    seed: int = 0,
+    successes: int = 100,
+    workers: int = 2,
+) -> dict:
     """Run the analyses and write report.html and report.json into out."""
     out.mkdir(parents=True, exist_ok=True)
     result: dict = {"controller": controller, "seed": seed}
     figures: list[go.Figure] = []
     with TrialRunner(controller, workers) as runner:
-        posture, run = successful_trials(runner, InitialStateDistribution(0.09745, 0.1, -_omega(), 0.1), successes,
-                                         seed, full_history=False)
+        posture, run = successful_trials(
+            runner, InitialStateDistribution(0.09745, 0.1, -_omega(), 0.1), successes, seed, full_history=False
+        )
         result["table_2"] = {"trials_run": run, **summarise(posture)["final_posture"]}
         result["leans"] = {}
         for name, deg in LEANS.items():
@@ -127,18 +216,31 @@ def paper_report(controller: str, out: Path, region_files: dict[str, Path] | Non
             trials, run = successful_trials(runner, dist, successes, seed + 1, full_history=True)
             settle = np.array([settle_time(t[:, 0], t[:, 2]) for t in trials.trajectories or []])
             result["leans"][name] = {
-                "mean_ankle_deg": deg, "trials_run": run, "successes": len(trials.reason),
+                "mean_ankle_deg": deg,
+                "trials_run": run,
+                "successes": len(trials.reason),
                 "success_rate": len(trials.reason) / run,
-                "settle_time_s": {"mean": float(np.nanmean(settle)) if np.isfinite(settle).any() else None,
-                                  "settled": int(np.isfinite(settle).sum())},
+                "settle_time_s": {
+                    "mean": float(np.nanmean(settle)) if np.isfinite(settle).any() else None,
+                    "settled": int(np.isfinite(settle).sum()),
+                },
             }
             figures.append(lean_figure(trials, f"{name} lean ({deg} deg, SD 0.1 deg): {len(trials.reason)} successes"))
     result["regions"] = {}
     for label, path in (region_files or {}).items():
         data = json.loads(Path(path).read_text())["figures"]
-        result["regions"][label] = {k: data.get(k) for k in ("trials", "success_rate", "successes",
-                                                             "internal_success_rate", "trials_inside_pbr",
-                                                             "pbr_area", "br_area")}
+        result["regions"][label] = {
+            k: data.get(k)
+            for k in (
+                "trials",
+                "success_rate",
+                "successes",
+                "internal_success_rate",
+                "trials_inside_pbr",
+                "pbr_area",
+                "br_area",
+            )
+        }
     (out / "report.json").write_text(json.dumps(result, indent=2))
     (out / "report.html").write_text(_page(result, figures))
     return result
@@ -160,8 +262,10 @@ def _page(result: dict, figures: list[go.Figure]) -> str:
         ours = result["table_2"][key]
         cells = [_fmt(ours["mean"], ours["sd"])] + [_fmt(*paper[c]) for c in paper]
         rows.append(f"<tr><th>{key}</th>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
-    table2 = ("<table border=1 cellpadding=4><tr><th></th><th>this controller</th><th>paper method 1</th>"
-              "<th>paper method 2</th><th>paper method 3</th><th>experimental</th></tr>" + "".join(rows) + "</table>")
+    table2 = (
+        "<table border=1 cellpadding=4><tr><th></th><th>this controller</th><th>paper method 1</th>"
+        "<th>paper method 2</th><th>paper method 3</th><th>experimental</th></tr>" + "".join(rows) + "</table>"
+    )
     region_rows = []
     for label, ours in result["regions"].items():
         paper = PAPER_REGIONS.get(label, {})
@@ -171,12 +275,21 @@ def _page(result: dict, figures: list[go.Figure]) -> str:
             f"<td>{paper.get('pbr_successes', '')}</td><td>{ours.get('internal_success_rate', float('nan')):.3f}</td>"
             f"<td>{paper.get('internal_success_rate', '')}</td><td>{ours.get('trials')}</td></tr>"
         )
-    regions = ("<table border=1 cellpadding=4><tr><th></th><th>success</th><th>paper</th><th>PBR successes</th>"
-               "<th>paper</th><th>internal success</th><th>paper</th><th>trials</th></tr>" + "".join(region_rows) +
-               "</table>") if region_rows else "<p>No region files given.</p>"
+    regions = (
+        (
+            "<table border=1 cellpadding=4><tr><th></th><th>success</th><th>paper</th><th>PBR successes</th>"
+            "<th>paper</th><th>internal success</th><th>paper</th><th>trials</th></tr>"
+            + "".join(region_rows)
+            + "</table>"
+        )
+        if region_rows
+        else "<p>No region files given.</p>"
+    )
     leans = "".join(f"<li>{k}: {html.escape(json.dumps(v))}</li>" for k, v in result["leans"].items())
     plots = "".join(f.to_html(full_html=False, include_plotlyjs=(i == 0)) for i, f in enumerate(figures))
-    return (f"<!doctype html><html><head><meta charset='utf-8'><title>Balance report</title></head><body>"
-            f"<h1>Balance report: {html.escape(result['controller'])}</h1>"
-            f"<h2>Final posture (Table 2 layout), {result['table_2']['trials_run']} trials run</h2>{table2}"
-            f"<h2>Dense regions</h2>{regions}<h2>Lean recovery</h2><ul>{leans}</ul>{plots}</body></html>")
+    return (
+        f"<!doctype html><html><head><meta charset='utf-8'><title>Balance report</title></head><body>"
+        f"<h1>Balance report: {html.escape(result['controller'])}</h1>"
+        f"<h2>Final posture (Table 2 layout), {result['table_2']['trials_run']} trials run</h2>{table2}"
+        f"<h2>Dense regions</h2>{regions}<h2>Lean recovery</h2><ul>{leans}</ul>{plots}</body></html>"
+    )

@@ -139,6 +139,28 @@ def bench_margins(region_json: dict, states: int = 1_000_000, seed: int = 0) -> 
     return {"states": states, "states_per_s": round(states / query_s), "prepare_s": round(build_s, 3)}
 
 
+def rest_exit_agreement(controller: str, trials: int = 200, seed: int = 1) -> dict:
+    """How often the early exit at rest gives another outcome than the full 10-s trial (same states)."""
+    from engine.episodes import run_trials_parallel
+    from engine.evaluate import sample_initial_states
+    from engine.region.run import REST_EXIT_S
+
+    initial = sample_initial_states(trials, seed)
+    start = time.perf_counter()
+    full = run_trials_parallel(controller, initial)
+    full_s = time.perf_counter() - start
+    start = time.perf_counter()
+    early = run_trials_parallel(controller, initial, rest_exit_s=REST_EXIT_S)
+    early_s = time.perf_counter() - start
+    return {
+        "trials": trials,
+        "disagreements": int(np.sum(full.success != early.success)),
+        "settled_early": int(np.sum(early.reason == 6)),
+        "full_wall_s": round(full_s, 1),
+        "early_exit_wall_s": round(early_s, 1),
+    }
+
+
 def bench_region(controller: str = "trained/method1", trials: int = 1000, seed: int = 0) -> dict:
     """Dense and adaptive region timings on both cores, against raw mujoco.rollout on two threads."""
     from engine.region.run import compute_region
@@ -164,4 +186,59 @@ def bench_region(controller: str = "trained/method1", trials: int = 1000, seed: 
         "adaptive_wall_s": round(adaptive_s, 1),
         "adaptive_simulations": adaptive["json"]["figures"]["trials"],
         "margins": bench_margins(dense["json"]),
+        "rest_exit_agreement": rest_exit_agreement(controller),
+    }
+
+
+def moving_knee_xml() -> str:
+    """The planar model with OpenSim's moving knee axis: two slides per knee (tibia origin x, z in the femur
+    frame) coupled to the knee angle by quartic joint-equality constraints fitted to OpenSim's splines.
+    Built for timing the alternative to the hinge; the shipped model keeps the hinge."""
+    from engine.model.compiled import model_path
+    from engine.model.tables import load_tables
+
+    tables = load_tables()
+    q = np.linspace(-2.0944, 0.174533, 200)
+    xml = model_path("planar").read_text()
+    equality = ""
+    for side in ("r", "l"):
+        hinge = f'<joint name="knee_angle_{side}" type="hinge" axis="0 -1 0" range="-2.0944 0.174533" />'
+        slides = (f'<joint name="knee_tx_{side}" type="slide" axis="1 0 0" limited="false" />'
+                  f'<joint name="knee_ty_{side}" type="slide" axis="0 0 1" limited="false" />')
+        xml = xml.replace(hinge, slides + hinge)
+        for name in ("tx", "ty"):
+            spline = tables.splines[f"knee_{name}"]
+            coef = np.polyfit(q, spline(q) - spline(np.zeros(1))[0], 4)[::-1]
+            poly = " ".join(f"{c:.8g}" for c in coef)
+            equality += f'<joint joint1="knee_{name}_{side}" joint2="knee_angle_{side}" polycoef="{poly}" />'
+    return xml.replace("</worldbody>", f"</worldbody><equality>{equality}</equality>")
+
+
+def bench_knee(steps: int = 6000, repeats: int = 5) -> dict:
+    """Physics steps/s of the hinge knee against the moving axis, one thread, the same random muscle
+    tensions, measured alternately so that load on the machine affects both alike."""
+    from engine.model.compiled import model_path
+
+    variants = {"hinge": model_path("planar").read_text(), "moving_axis": moving_knee_xml()}
+    hinge = mujoco.MjModel.from_xml_string(variants["hinge"])
+    upright = mujoco.MjData(hinge)
+    mujoco.mj_resetDataKeyframe(hinge, upright, hinge.key("upright").id)
+    rates: dict[str, list[float]] = {k: [] for k in variants}
+    for _ in range(repeats):
+        for name, xml in variants.items():
+            m = mujoco.MjModel.from_xml_string(xml)
+            d = mujoco.MjData(m)
+            for j in range(hinge.njnt):  # the same upright pose; the knee slides start at 0
+                d.qpos[m.joint(hinge.joint(j).name).qposadr[0]] = upright.qpos[hinge.jnt_qposadr[j]]
+            tension = np.random.default_rng(0).uniform(0.0, 300.0, (steps // 20 + 1, m.nu))
+            start = time.perf_counter()
+            for i in range(steps):
+                d.ctrl[:] = tension[i // 20]
+                mujoco.mj_step(m, d)
+            rates[name].append(steps / (time.perf_counter() - start))
+    best = {k: max(v) for k, v in rates.items()}
+    return {
+        "hinge_steps_per_s": round(best["hinge"]),
+        "moving_axis_steps_per_s": round(best["moving_axis"]),
+        "moving_over_hinge": round(best["moving_axis"] / best["hinge"], 3),
     }

@@ -1,11 +1,14 @@
-"""`balance`: one command line for the engine (and, later, the service)."""
+"""`balance`: the engine's command line (app/cli.py adds the service's commands to it)."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import sys
+import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -72,8 +75,13 @@ def cmd_bench_sim(args: argparse.Namespace) -> int:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    import torch
+
     from engine.train import TrainConfig, train
 
+    # The trainer's updates are small; one thread each keeps two trainers (or a trainer and its
+    # rollout workers) from oversubscribing the cores.
+    torch.set_num_threads(1)
     config = TrainConfig(
         method=args.method,
         iterations=args.iterations,
@@ -106,7 +114,16 @@ def cmd_region(args: argparse.Namespace) -> int:
     from engine.region.run import compute_region, write_region
 
     profile = load_profile(args.profile) if args.profile else MuscleProfile()
-    result = compute_region(args.controller, args.trials, args.seed, profile, args.strategy, args.workers)
+    start = time.perf_counter()
+
+    def progress(fraction: float, message: str) -> None:
+        elapsed = time.perf_counter() - start
+        eta = elapsed * (1 - fraction) / fraction if fraction > 0 else float("nan")
+        print(f"{100 * fraction:5.1f}% {message} | {elapsed:.0f} s | ETA {eta:.0f} s", file=sys.stderr, flush=True)
+
+    result = compute_region(
+        args.controller, args.trials, args.seed, profile, args.strategy, args.workers, progress=progress
+    )
     paths = write_region(Path(args.out), result)
     _print({**result["json"]["figures"], **{k: str(v) for k, v in paths.items()}}, args.json)
     return 0
@@ -151,7 +168,7 @@ def cmd_bench_train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _int_range(lo: int, hi: int, name: str):
+def int_range(lo: int, hi: int, name: str):
     def parse(text: str) -> int:
         try:
             value = int(text)
@@ -164,7 +181,7 @@ def _int_range(lo: int, hi: int, name: str):
     return parse
 
 
-def _range_checked(lo: float, hi: float, name: str):
+def float_range(lo: float, hi: float, name: str):
     def parse(text: str) -> float:
         value = float(text)
         if not np.isfinite(value) or not lo <= value <= hi:
@@ -174,7 +191,20 @@ def _range_checked(lo: float, hi: float, name: str):
     return parse
 
 
+@dataclass(frozen=True)
+class CommandLine:
+    """The parser and its two subcommand groups, so that the service can add its commands to them."""
+
+    parser: argparse.ArgumentParser
+    commands: Any  # argparse's subparsers action of `balance COMMAND`
+    bench: Any  # ... and of `balance bench NAME`
+
+
 def parser() -> argparse.ArgumentParser:
+    return command_line().parser
+
+
+def command_line() -> CommandLine:
     p = argparse.ArgumentParser(prog="balance", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -189,13 +219,13 @@ def parser() -> argparse.ArgumentParser:
     ma.set_defaults(fn=cmd_model_moment_arms)
 
     sim = sub.add_parser("simulate", help="one trial holding the target posture, written as CSV and HTML")
-    sim.add_argument("--ankle-deg", type=_range_checked(-40, 40, "--ankle-deg"), required=True)
+    sim.add_argument("--ankle-deg", type=float_range(-40, 40, "--ankle-deg"), required=True)
     sim.add_argument(
-        "--ankle-vel", type=_range_checked(-200, 200, "--ankle-vel"), default=0.0, help="initial ankle velocity (deg/s)"
+        "--ankle-vel", type=float_range(-200, 200, "--ankle-vel"), default=0.0, help="initial ankle velocity (deg/s)"
     )
-    sim.add_argument("--seconds", type=_range_checked(0.05, 60, "--seconds"), default=10.0)
+    sim.add_argument("--seconds", type=float_range(0.05, 60, "--seconds"), default=10.0)
     sim.add_argument("--coordinator", choices=["exact"], default="exact")
-    sim.add_argument("--kp", type=_range_checked(0, 10000, "--kp"), default=300.0, help="PD stiffness (N m/rad)")
+    sim.add_argument("--kp", type=float_range(0, 10000, "--kp"), default=300.0, help="PD stiffness (N m/rad)")
     sim.add_argument("--out", required=True)
     sim.add_argument("--json", action="store_true")
     sim.set_defaults(fn=cmd_simulate)
@@ -203,14 +233,14 @@ def parser() -> argparse.ArgumentParser:
     tr = sub.add_parser("train", help="train a controller (CPN by PPO, MCN alongside) by one of the three methods")
     tr.add_argument("--method", type=int, choices=[1, 2, 3], required=True)
     tr.add_argument("--out", required=True, help="directory, e.g. trained/method1")
-    tr.add_argument("--iterations", type=_int_range(1, 10**6, "--iterations"), default=3000)
+    tr.add_argument("--iterations", type=int_range(1, 10**6, "--iterations"), default=3000)
     tr.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
-    tr.add_argument("--workers", type=_int_range(1, 64, "--workers"), default=2)
-    tr.add_argument("--envs-per-worker", type=_int_range(1, 1024, "--envs-per-worker"), default=16)
+    tr.add_argument("--workers", type=int_range(1, 64, "--workers"), default=2)
+    tr.add_argument("--envs-per-worker", type=int_range(1, 1024, "--envs-per-worker"), default=16)
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument(
         "--curriculum-switch",
-        type=_int_range(0, 10**6, "--curriculum-switch"),
+        type=int_range(0, 10**6, "--curriculum-switch"),
         default=1000,
         help="method 3: iteration at which method 2 starts from the best method-1 networks",
     )
@@ -220,20 +250,20 @@ def parser() -> argparse.ArgumentParser:
 
     ev = sub.add_parser("evaluate", help="success and final posture on the method-2 test distribution")
     ev.add_argument("--controller", required=True, help="trained/NAME or 'baseline'")
-    ev.add_argument("--trials", type=_int_range(1, 10**6, "--trials"), default=1000)
+    ev.add_argument("--trials", type=int_range(1, 10**6, "--trials"), default=1000)
     ev.add_argument("--seed", type=int, default=0)
-    ev.add_argument("--workers", type=_int_range(1, 64, "--workers"), default=2)
+    ev.add_argument("--workers", type=int_range(1, 64, "--workers"), default=2)
     ev.add_argument("--out", help="also write the JSON here")
     ev.add_argument("--json", action="store_true")
     ev.set_defaults(fn=cmd_evaluate)
 
     rg = sub.add_parser("region", help="balance region (PBR and BR) of a controller for a subject profile")
     rg.add_argument("--controller", required=True, help="trained/NAME or 'baseline'")
-    rg.add_argument("--trials", type=_int_range(10, 10**6, "--trials"), default=10000)
+    rg.add_argument("--trials", type=int_range(10, 10**6, "--trials"), default=10000)
     rg.add_argument("--seed", type=int, default=0)
     rg.add_argument("--profile", help="JSON muscle profile (strength and time-constant scales)")
     rg.add_argument("--strategy", choices=["dense", "adaptive"], default="dense")
-    rg.add_argument("--workers", type=_int_range(1, 64, "--workers"), default=2)
+    rg.add_argument("--workers", type=int_range(1, 64, "--workers"), default=2)
     rg.add_argument("--out", required=True)
     rg.add_argument("--json", action="store_true")
     rg.set_defaults(fn=cmd_region)
@@ -242,7 +272,7 @@ def parser() -> argparse.ArgumentParser:
     rp.add_argument("--controller", required=True)
     rp.add_argument("--out", required=True)
     rp.add_argument("--region", action="append", help="LABEL=DIR/region.json, e.g. method_1=regions/m1/region.json")
-    rp.add_argument("--successes", type=_int_range(1, 10000, "--successes"), default=100)
+    rp.add_argument("--successes", type=int_range(1, 10000, "--successes"), default=100)
     rp.add_argument("--seed", type=int, default=0)
     rp.add_argument("--json", action="store_true")
     rp.set_defaults(fn=cmd_report)
@@ -255,17 +285,17 @@ def parser() -> argparse.ArgumentParser:
     bs.add_argument("--json", action="store_true")
     bs.set_defaults(fn=cmd_bench_sim)
     bt = bench.add_parser("train", help="training-loop throughput on both cores, with and without MCN updates")
-    bt.add_argument("--iterations", type=_int_range(1, 1000, "--iterations"), default=5)
-    bt.add_argument("--envs-per-worker", type=_int_range(1, 1024, "--envs-per-worker"), default=16)
+    bt.add_argument("--iterations", type=int_range(1, 1000, "--iterations"), default=5)
+    bt.add_argument("--envs-per-worker", type=int_range(1, 1024, "--envs-per-worker"), default=16)
     bt.add_argument("--json", action="store_true")
     bt.set_defaults(fn=cmd_bench_train)
     br = bench.add_parser("region", help="dense and adaptive region timings, BR margins per second")
     br.add_argument("--controller", default="trained/method1")
-    br.add_argument("--trials", type=_int_range(50, 10**5, "--trials"), default=1000)
+    br.add_argument("--trials", type=int_range(50, 10**5, "--trials"), default=1000)
     br.add_argument("--seed", type=int, default=0)
     br.add_argument("--json", action="store_true")
     br.set_defaults(fn=cmd_bench_region)
-    return p
+    return CommandLine(p, sub, bench)
 
 
 def main(argv: list[str] | None = None) -> int:

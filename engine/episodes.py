@@ -214,8 +214,9 @@ class TrialRunner:
         # Chunks no larger than n_envs and at least one per worker, so both cores stay busy.
         size = max(1, min(self.n_envs, -(-len(initial_ankle) // self.workers)))
         chunks = [initial_ankle[i : i + size] for i in range(0, len(initial_ankle), size)]
-        jobs = [(c, size, keep_trajectories, seed + i * size, self.rest_exit_s, full_history)
-                for i, c in enumerate(chunks)]
+        jobs = [
+            (c, size, keep_trajectories, seed + i * size, self.rest_exit_s, full_history) for i, c in enumerate(chunks)
+        ]
         parts = []
         done = 0
         for part in self._pool.imap(_run_in_worker, jobs, chunksize=1):

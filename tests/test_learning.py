@@ -13,7 +13,7 @@ from engine.coordination import MuscleCoordinationNet
 from engine.evaluate import sample_initial_states, summarise
 from engine.mcn_training import CoordinationBuffer, mcn_loss, train_mcn
 from engine.ppo import ActorCritic, PPOConfig, RunningNorm, gae_advantages, ppo_losses, ppo_update
-from engine.train import Trainer, TrainConfig, upright_omega
+from engine.train import TrainConfig, Trainer, upright_omega
 
 ROOT = Path(__file__).parents[1]
 
@@ -79,11 +79,21 @@ def test_ppo_update_raises_probability_of_advantaged_actions():
     with torch.no_grad():
         actions, log_prob, _ = model.act(obs)
     advantages = actions[:, 0].clone()  # larger actions are better
-    batch = {"obs": obs.numpy(), "actions": actions.numpy(), "log_prob": log_prob.numpy(),
-             "advantages": advantages.numpy(), "returns": np.zeros(256, np.float32)}
+    batch = {
+        "obs": obs.numpy(),
+        "actions": actions.numpy(),
+        "log_prob": log_prob.numpy(),
+        "advantages": advantages.numpy(),
+        "returns": np.zeros(256, np.float32),
+    }
     before = model.policy(obs).mean().item()
-    ppo_update(model, torch.optim.Adam(model.parameters(), 1e-3), batch, PPOConfig(epochs=4, minibatch_size=64),
-               np.random.default_rng(0))
+    ppo_update(
+        model,
+        torch.optim.Adam(model.parameters(), 1e-3),
+        batch,
+        PPOConfig(epochs=4, minibatch_size=64),
+        np.random.default_rng(0),
+    )
     assert model.policy(obs).mean().item() > before + 0.01
 
 
@@ -135,10 +145,18 @@ def test_method_two_sampler_has_stated_mean_and_slope():
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
-    config = TrainConfig(iterations=2, workers=2, envs_per_worker=4, mcn_pretrain_transitions=256,
-                         mcn_pretrain_steps=20, checkpoint_every=1, best_window=1)
-    trainer = Trainer(out, config, PPOConfig(transitions_per_iteration=64, epochs=2, minibatch_size=32),
-                      log=lambda *_: None)
+    config = TrainConfig(
+        iterations=2,
+        workers=2,
+        envs_per_worker=4,
+        mcn_pretrain_transitions=256,
+        mcn_pretrain_steps=20,
+        checkpoint_every=1,
+        best_window=1,
+    )
+    trainer = Trainer(
+        out, config, PPOConfig(transitions_per_iteration=64, epochs=2, minibatch_size=32), log=lambda *_: None
+    )
     trainer.run()
     return out, trainer
 
@@ -160,15 +178,26 @@ def test_checkpoint_round_trips_and_resume_continues_the_curve(tiny_run):
     assert resumed.mcn_report["pretrain"]["held_out"]["mcn_torque_rms_nm"] > 0
 
 
-def test_evaluate_cli_reports_documented_fields(tiny_run):
-    out, trainer = tiny_run
-    from engine.controller import save_controller
-
-    save_controller(out / "final", trainer.env_config(), trainer.ppo, trainer.model, trainer.norm, trainer.mcn)
+def test_evaluate_cli_on_shipped_controller_reports_documented_fields():
     run = subprocess.run(
-        [sys.executable, "-m", "engine.cli", "evaluate", "--controller", str(out / "final"), "--trials", "4",
-         "--seed", "1", "--workers", "1", "--json"],
-        capture_output=True, text=True, cwd=ROOT,
+        [
+            sys.executable,
+            "-m",
+            "engine.cli",
+            "evaluate",
+            "--controller",
+            str(ROOT / "trained" / "method1"),
+            "--trials",
+            "4",
+            "--seed",
+            "1",
+            "--workers",
+            "1",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
     )
     assert run.returncode == 0, run.stderr
     result = json.loads(run.stdout)
@@ -177,6 +206,21 @@ def test_evaluate_cli_reports_documented_fields(tiny_run):
     assert sum(result["terminations"].values()) == 4
     assert set(result["final_posture"]) == {"pelvis_tilt_deg", "hip_deg", "knee_deg", "ankle_deg", "com_x_m"}
     assert "mean" in result["settle_time_s"]
+    assert result["successes"] >= 1  # the shipped controller recovers from most of these states
+
+
+def test_saved_controller_round_trips(tiny_run, tmp_path):
+    from engine.controller import load_controller, save_controller
+
+    _, trainer = tiny_run
+    save_controller(tmp_path, trainer.env_config(), trainer.ppo, trainer.model, trainer.norm, trainer.mcn)
+    loaded = load_controller(tmp_path)
+    obs = np.random.default_rng(0).normal(size=(5, 28))
+    with torch.no_grad():
+        expected = trainer.model.policy(torch.as_tensor(trainer.norm(obs), dtype=torch.float32)).numpy()
+    np.testing.assert_allclose(
+        loaded.targets(obs), np.array(trainer.env_config().target_posture) + 0.3 * expected, rtol=1e-5, atol=1e-6
+    )
 
 
 def test_baseline_falls_from_leaning_states():

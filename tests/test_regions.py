@@ -32,7 +32,8 @@ def test_alpha_shape_of_a_filled_square_has_its_area():
 def test_alpha_shape_keeps_separate_clusters_apart():
     g = np.linspace(0.0, 0.2, 21)
     cluster = np.array([(x, y) for x in g for y in g])
-    shape = alpha_shape(np.vstack([cluster, cluster + [1.0, 0.0]]), alpha=15.0)
+    shifted = cluster + np.array([1.0, 0.0])
+    shape = alpha_shape(np.vstack([cluster, shifted]), alpha=15.0)
     assert shape.geom_type == "MultiPolygon"
     assert shape.area == pytest.approx(2 * 0.04, rel=1e-9)
     assert alpha_shape(np.array([[0.0, 0.0], [1.0, 1.0]])).is_empty
@@ -106,7 +107,7 @@ def test_small_dense_run_writes_valid_outputs(tmp_path):
     rows = list(csv.DictReader(paths["trials"].open()))
     assert len(rows) == 40 and sum(int(r["success"]) for r in rows) == f["successes"]
     html = paths["html"].read_text()
-    assert "Plotly.newPlot" in html and "<script src=\"http" not in html  # plotly.js inlined, no CDN
+    assert "Plotly.newPlot" in html and '<script src="http' not in html  # plotly.js inlined, no CDN
 
 
 def test_small_adaptive_run(tmp_path):

@@ -51,8 +51,9 @@ class StateMap:
 
     def com_states(self, ankle: np.ndarray) -> np.ndarray:
         angle = ankle[:, 0]
-        return np.column_stack([np.interp(angle, self.angle, self.com_x),
-                                np.interp(angle, self.angle, self.velocity_gain) * ankle[:, 1]])
+        return np.column_stack(
+            [np.interp(angle, self.angle, self.com_x), np.interp(angle, self.angle, self.velocity_gain) * ankle[:, 1]]
+        )
 
 
 @dataclass(frozen=True)
@@ -127,7 +128,9 @@ def adaptive_region(
     return AdaptiveResult(Polygon(boundary), boundary, directions, radii, trials, centre, len(trials.reason))
 
 
-def _points(centre: np.ndarray, directions: np.ndarray, radii: np.ndarray, omega: float, normalised: bool) -> np.ndarray:
+def _points(
+    centre: np.ndarray, directions: np.ndarray, radii: np.ndarray, omega: float, normalised: bool
+) -> np.ndarray:
     x = centre[0] + radii * np.cos(directions)
     y = radii * np.sin(directions)
     return np.column_stack([x, y if normalised else y * omega])

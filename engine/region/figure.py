@@ -36,30 +36,81 @@ def region_figure(
 ) -> go.Figure:
     """Left: successful and failed initial states with the PBR. Right: trajectories with the BR.
     Both: the LIP limits and the zero-velocity line."""
-    fig = make_subplots(rows=1, cols=2, subplot_titles=("initial states and PBR", "trajectories and final BR"),
-                        shared_yaxes=True)
+    fig = make_subplots(
+        rows=1, cols=2, subplot_titles=("initial states and PBR", "trajectories and final BR"), shared_yaxes=True
+    )
     x_all = np.concatenate([initial_com[:, 0], *(t[:, 1] for t in trajectories)]) if len(initial_com) else np.zeros(1)
     lo, hi = float(np.nanmin(x_all)) - 0.05, float(np.nanmax(x_all)) + 0.05
     xs = np.array([lo, hi])
     for col in (1, 2):
         for u, name in ((TOE_M, "LIP limit (toe)"), (HEEL_M, "LIP limit (heel)")):
-            fig.add_trace(go.Scatter(x=xs, y=omega * (u - xs), mode="lines", name=name, showlegend=col == 1,
-                                     line={"dash": "dash", "color": "grey"}), 1, col)
-        fig.add_trace(go.Scatter(x=xs, y=[0, 0], mode="lines", name="zero velocity", showlegend=col == 1,
-                                 line={"dash": "dot", "color": "black", "width": 1}), 1, col)
-    fig.add_trace(go.Scattergl(x=initial_com[success, 0], y=initial_com[success, 1], mode="markers",
-                               marker={"size": 3, "color": "seagreen"}, name="recovered"), 1, 1)
-    fig.add_trace(go.Scattergl(x=initial_com[~success, 0], y=initial_com[~success, 1], mode="markers",
-                               marker={"size": 3, "color": "indianred"}, name="fell"), 1, 1)
+            fig.add_trace(
+                go.Scatter(
+                    x=xs,
+                    y=omega * (u - xs),
+                    mode="lines",
+                    name=name,
+                    showlegend=col == 1,
+                    line={"dash": "dash", "color": "grey"},
+                ),
+                1,
+                col,
+            )
+        fig.add_trace(
+            go.Scatter(
+                x=xs,
+                y=[0, 0],
+                mode="lines",
+                name="zero velocity",
+                showlegend=col == 1,
+                line={"dash": "dot", "color": "black", "width": 1},
+            ),
+            1,
+            col,
+        )
+    fig.add_trace(
+        go.Scattergl(
+            x=initial_com[success, 0],
+            y=initial_com[success, 1],
+            mode="markers",
+            marker={"size": 3, "color": "seagreen"},
+            name="recovered",
+        ),
+        1,
+        1,
+    )
+    fig.add_trace(
+        go.Scattergl(
+            x=initial_com[~success, 0],
+            y=initial_com[~success, 1],
+            mode="markers",
+            marker={"size": 3, "color": "indianred"},
+            name="fell",
+        ),
+        1,
+        1,
+    )
     px, py = _outline(pbr)
     fig.add_trace(go.Scatter(x=px, y=py, mode="lines", name="PBR", line={"color": "navy", "width": 2}), 1, 1)
     if adaptive is not None and not adaptive.is_empty:
         ax, ay = _outline(adaptive)
-        fig.add_trace(go.Scatter(x=ax, y=ay, mode="lines", name="adaptive region",
-                                 line={"color": "darkorange", "width": 2}), 1, 1)
+        fig.add_trace(
+            go.Scatter(x=ax, y=ay, mode="lines", name="adaptive region", line={"color": "darkorange", "width": 2}), 1, 1
+        )
     for k, t in enumerate(trajectories):
-        fig.add_trace(go.Scattergl(x=t[:, 1], y=t[:, 2], mode="lines", line={"width": 1, "color": "lightsteelblue"},
-                                   name="trajectories", showlegend=k == 0, legendgroup="traj"), 1, 2)
+        fig.add_trace(
+            go.Scattergl(
+                x=t[:, 1],
+                y=t[:, 2],
+                mode="lines",
+                line={"width": 1, "color": "lightsteelblue"},
+                name="trajectories",
+                showlegend=k == 0,
+                legendgroup="traj",
+            ),
+            1,
+            2,
+        )
     bx, by = _outline(br)
     fig.add_trace(go.Scatter(x=bx, y=by, mode="lines", name="BR", line={"color": "crimson", "width": 2}), 1, 2)
     fig.update_xaxes(title_text="COM x relative to the ankle (m)", range=[lo, hi])

@@ -13,8 +13,6 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-import numpy as np
-
 from engine.balance_env import TERMINATION_REASONS
 from engine.controller import controller_hash
 from engine.episodes import TrialBatch, TrialRunner
@@ -54,15 +52,28 @@ def compute_region(
     with TrialRunner(controller, workers, 32, muscles, rest_exit_s) as runner:
         if strategy == "dense":
             initial = sample_initial_states(trials, seed)
-            batch = runner.run(initial, keep_trajectories=True, seed=seed,
-                               progress=lambda done, total: report(done / total, f"{done}/{total} trials"))
+            batch = runner.run(
+                initial,
+                keep_trajectories=True,
+                seed=seed,
+                progress=lambda done, total: report(done / total, f"{done}/{total} trials"),
+            )
             regions = regions_from_trials(batch, omega, seed)
             figures = regions.figures
-            polygons = {"pbr": to_geojson(regions.pbr), "br": to_geojson(regions.br),
-                        "coverage": to_geojson(regions.coverage)}
-            figure = region_figure(batch.initial_com, batch.success, regions.pbr, regions.br,
-                                   [batch.trajectories[i] for i in regions.trajectory_trials], omega,
-                                   f"balance region: {Path(controller).name}")
+            polygons = {
+                "pbr": to_geojson(regions.pbr),
+                "br": to_geojson(regions.br),
+                "coverage": to_geojson(regions.coverage),
+            }
+            figure = region_figure(
+                batch.initial_com,
+                batch.success,
+                regions.pbr,
+                regions.br,
+                [batch.trajectories[i] for i in regions.trajectory_trials],
+                omega,
+                f"balance region: {Path(controller).name}",
+            )
         elif strategy == "adaptive":
             result = adaptive_region(runner, omega, adaptive)
             batch = result.trials
@@ -80,8 +91,16 @@ def compute_region(
                 "pbr_from_adaptive_trials_area": float(alpha_shape(batch.initial_com[batch.success]).area),
             }
             polygons = {"adaptive": to_geojson(region), "br": to_geojson(region)}
-            figure = region_figure(batch.initial_com, batch.success, alpha_shape(batch.initial_com[batch.success]),
-                                   region, [], omega, f"adaptive balance region: {Path(controller).name}", region)
+            figure = region_figure(
+                batch.initial_com,
+                batch.success,
+                alpha_shape(batch.initial_com[batch.success]),
+                region,
+                [],
+                omega,
+                f"adaptive balance region: {Path(controller).name}",
+                region,
+            )
         else:
             raise ValueError(f"strategy must be 'dense' or 'adaptive', got {strategy!r}")
     figures["wall_time_s"] = round(time.perf_counter() - start, 2)
@@ -113,8 +132,16 @@ def write_region(out: Path, result: dict) -> dict[str, Path]:
     return paths
 
 
-TRIAL_COLUMNS = ("trial", "initial_ankle_rad", "initial_ankle_velocity_rad_s", "com_x_m", "com_v_m_s", "success",
-                 "reason", "end_time_s")
+TRIAL_COLUMNS = (
+    "trial",
+    "initial_ankle_rad",
+    "initial_ankle_velocity_rad_s",
+    "com_x_m",
+    "com_v_m_s",
+    "success",
+    "reason",
+    "end_time_s",
+)
 
 
 def write_trials_csv(path: Path, trials: TrialBatch) -> None:
@@ -122,10 +149,18 @@ def write_trials_csv(path: Path, trials: TrialBatch) -> None:
         w = csv.writer(f)
         w.writerow(TRIAL_COLUMNS)
         for i in range(len(trials.reason)):
-            w.writerow([i, f"{trials.initial_ankle[i, 0]:.6f}", f"{trials.initial_ankle[i, 1]:.6f}",
-                        f"{trials.initial_com[i, 0]:.6f}", f"{trials.initial_com[i, 1]:.6f}",
-                        int(trials.success[i]), TERMINATION_REASONS[int(trials.reason[i])],
-                        f"{trials.end_time[i]:.4f}"])
+            w.writerow(
+                [
+                    i,
+                    f"{trials.initial_ankle[i, 0]:.6f}",
+                    f"{trials.initial_ankle[i, 1]:.6f}",
+                    f"{trials.initial_com[i, 0]:.6f}",
+                    f"{trials.initial_com[i, 1]:.6f}",
+                    int(trials.success[i]),
+                    TERMINATION_REASONS[int(trials.reason[i])],
+                    f"{trials.end_time[i]:.4f}",
+                ]
+            )
 
 
 def compare_adaptive_with_dense(dense_json: dict, adaptive_json: dict) -> dict:

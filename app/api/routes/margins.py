@@ -1,0 +1,80 @@
+"""POST /api/v1/regions/{id}/margins: recoverability and margins of COM states against a stored region."""
+
+from __future__ import annotations
+
+import json
+
+from fastapi import APIRouter, Request
+from fastapi.concurrency import run_in_threadpool
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import ValidationError
+
+from app import margins_input
+from app import regions as views
+from app.api.deps import ClinicDep, DbDep, SettingsDep
+from app.api.errors import validation_error
+from app.api.routes.regions import visible_region
+from app.schemas import MarginsRequest, MarginsResponse
+
+router = APIRouter(prefix="/regions", tags=["margins"])
+
+REQUEST_BODY = {
+    "required": True,
+    "content": {
+        "application/json": {"schema": MarginsRequest.model_json_schema(ref_template="#/components/schemas/{model}")},
+        "multipart/form-data": {
+            "schema": {
+                "type": "object",
+                "properties": {"file": {"type": "string", "format": "binary", "description": "time,com_x,com_v"}},
+                "required": ["file"],
+            }
+        },
+        "text/csv": {"schema": {"type": "string", "description": "columns time, com_x, com_v"}},
+    },
+}
+
+
+async def _parse(request: Request, max_states: int):
+    content_type = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if content_type == "multipart/form-data":
+        form = await request.form(max_files=1, max_fields=5)
+        upload = form.get("file")
+        if upload is None or isinstance(upload, str):
+            raise validation_error("file", "file: upload a CSV file in the form field 'file'")
+        text = (await upload.read()).decode("utf-8-sig", errors="replace")
+        return margins_input.from_csv(text, max_states)
+    if content_type in ("text/csv", "text/plain"):
+        return margins_input.from_csv((await request.body()).decode("utf-8-sig", errors="replace"), max_states)
+    try:
+        raw = json.loads(await request.body())
+    except ValueError as e:
+        raise validation_error("body", f"body: invalid JSON ({e})") from None
+    if isinstance(raw, dict):
+        for field in ("states", "time"):
+            items = raw.get(field) if field == "states" else (raw.get("trajectory") or {}).get("time")
+            if isinstance(items, list):
+                margins_input.check_count(len(items), max_states, "states" if field == "states" else "trajectory")
+    try:
+        body = MarginsRequest.model_validate(raw)
+    except ValidationError as e:
+        raise RequestValidationError([{**err, "loc": ("body", *err["loc"])} for err in e.errors()]) from None
+    return margins_input.from_request(body)
+
+
+@router.post("/{region_id}/margins", response_model=MarginsResponse, openapi_extra={"requestBody": REQUEST_BODY})
+async def region_margins(
+    region_id: int, request: Request, clinic: ClinicDep, db: DbDep, settings: SettingsDep
+) -> JSONResponse:
+    """JSON {"states": [[x, v], ...]} or {"trajectory": {"time", "com_x", "com_v"}}, or a CSV (upload or body).
+
+    Per state: recoverable, margin_m (signed distance to the BR in the (x, v/omega) plane, + inside), xcom_m,
+    mos_toe_m, mos_heel_m, inside_lip; for a trajectory also its summary."""
+    states, time = await _parse(request, settings.max_states_per_request)
+
+    def compute():
+        with db.read() as session:
+            region = visible_region(session, clinic.id, region_id)
+            return views.margins_body(region, states, time)
+
+    return JSONResponse(await run_in_threadpool(compute))

@@ -1,0 +1,205 @@
+"""`balance bench api`: margin throughput and latency over HTTP against a real server with a busy worker.
+
+Starts `balance serve` (API + 1 worker) on a free port over a temporary database, queues a small region job
+so the worker simulates during the measurement, then: single-state margin requests from a thread pool
+(requests per second, p50 and p99 latency), and one batch request of many states (its wall time).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import httpx
+import numpy as np
+
+from app import migrate
+from app.accounts import create_user
+from app.bootstrap import REFERENCE_CONTROLLER, import_reference
+from app.controllers import register_shipped
+from app.core.config import Settings
+from app.db import Database
+from app.models import Controller, Region
+from app.subjects import create_subject
+from engine.profiles import MuscleProfile
+from engine.train import upright_omega
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _ellipse_region(session, controller: Controller, omega: float) -> Region:
+    """A stand-in reference when trained/method1/reference is absent: an ellipse of 256 vertices."""
+    t = np.linspace(0, 2 * np.pi, 256, endpoint=False)
+    ring = np.column_stack([0.05 + 0.09 * np.cos(t), omega * 0.12 * np.sin(t)]).tolist()
+    polygon = {"type": "Polygon", "coordinates": [[*ring, ring[0]]]}
+    region = Region(
+        controller_id=controller.id,
+        strategy="dense",
+        is_reference=True,
+        polygons={"pbr": polygon, "br": polygon},
+        figures={"omega_per_s": omega},
+        provenance={"source": "bench"},
+    )
+    session.add(region)
+    session.flush()
+    return region
+
+
+def _prepare(settings: Settings) -> tuple[str, int, int, str]:
+    """(api key, subject id, region id, region source) in a fresh database."""
+    url = settings.resolved_database_url()
+    migrate.upgrade(url)
+    db = Database(url)
+    try:
+        with db.write() as session:
+            register_shipped(session, settings.trained_dir)
+            _, key = create_user(session, "Bench clinic", "bench@example.org")
+            subject = create_subject(session, 1, "bench subject", None, MuscleProfile())
+            controller = session.query(Controller).filter_by(name=REFERENCE_CONTROLLER).one_or_none()
+            controller = controller or session.query(Controller).filter_by(name="baseline").one()
+            reference_dir = Path(controller.path) / "reference"
+            if (reference_dir / "region.json").is_file():
+                region, source = import_reference(session, controller, reference_dir), str(reference_dir)
+            else:
+                region, source = _ellipse_region(session, controller, upright_omega()), "ellipse stand-in"
+            return key, subject.id, region.id, source
+    finally:
+        db.dispose()
+
+
+def _wait_healthy(base: str, process: subprocess.Popen, timeout: float = 90) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if process.poll() is not None:
+            raise RuntimeError("server exited during start-up")
+        try:
+            if httpx.get(f"{base}/api/v1/health", timeout=1).status_code == 200:
+                return
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.3)
+    raise RuntimeError("server did not start")
+
+
+def _single_state_load(base: str, key: str, region_id: int, requests: int, threads: int) -> dict:
+    rng = np.random.default_rng(0)
+    states = np.column_stack([rng.uniform(-0.1, 0.2, requests), rng.uniform(-0.6, 0.6, requests)]).tolist()
+    latencies: list[float] = []
+    errors = 0
+    lock = threading.Lock()
+    next_index = iter(range(requests))
+
+    def run() -> None:
+        nonlocal errors
+        with httpx.Client(base_url=base, headers={"X-API-Key": key}, timeout=30) as client:
+            while True:
+                with lock:
+                    i = next(next_index, None)
+                if i is None:
+                    return
+                start = time.perf_counter()
+                r = client.post(f"/api/v1/regions/{region_id}/margins", json={"states": [states[i]]})
+                elapsed = time.perf_counter() - start
+                with lock:
+                    latencies.append(elapsed)
+                    errors += r.status_code != 200
+
+    workers = [threading.Thread(target=run) for _ in range(threads)]
+    start = time.perf_counter()
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join()
+    wall = time.perf_counter() - start
+    ms = np.asarray(latencies) * 1000
+    return {
+        "requests": requests,
+        "threads": threads,
+        "errors": errors,
+        "requests_per_s": round(requests / wall, 1),
+        "p50_ms": round(float(np.percentile(ms, 50)), 2),
+        "p99_ms": round(float(np.percentile(ms, 99)), 2),
+    }
+
+
+def _batch(base: str, key: str, region_id: int, n: int) -> dict:
+    rng = np.random.default_rng(1)
+    states = np.column_stack([rng.uniform(-0.1, 0.2, n), rng.uniform(-0.6, 0.6, n)]).tolist()
+    body = json.dumps({"states": states})
+    with httpx.Client(base_url=base, headers={"X-API-Key": key, "content-type": "application/json"}, timeout=300) as c:
+        start = time.perf_counter()
+        r = c.post(f"/api/v1/regions/{region_id}/margins", content=body)
+        wall = time.perf_counter() - start
+        r.raise_for_status()
+        count = r.json()["count"]
+    return {"states": count, "request_bytes": len(body), "seconds": round(wall, 3), "states_per_s": round(count / wall)}
+
+
+def bench_api(requests: int = 2000, threads: int = 8, batch_states: int = 100_000, with_job: bool = True) -> dict:
+    with tempfile.TemporaryDirectory(prefix="balance-bench-") as tmp:
+        data_dir = Path(tmp) / "data"
+        port = _free_port()
+        settings = Settings(data_dir=data_dir, port=port, max_states_per_request=max(batch_states, 100_000))
+        key, subject_id, region_id, source = _prepare(settings)
+        env = {
+            **os.environ,
+            "BALANCE_DATA_DIR": str(data_dir),
+            "BALANCE_TRAINED_DIR": str(settings.trained_dir.resolve()),
+            "BALANCE_MAX_STATES_PER_REQUEST": str(settings.max_states_per_request),
+            "BALANCE_MAX_BODY_BYTES": str(64 * 1024 * 1024),
+        }
+        log = (Path(tmp) / "server.log").open("w")
+        server = subprocess.Popen(
+            [sys.executable, "-m", "app.cli", "serve", "--workers", "1", "--port", str(port)],
+            env=env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+        base = f"http://127.0.0.1:{port}"
+        try:
+            _wait_healthy(base, server)
+            api = httpx.Client(base_url=base, headers={"X-API-Key": key}, timeout=30)
+            job = None
+            if with_job:
+                job = api.post(
+                    "/api/v1/jobs",
+                    json={
+                        "kind": "region",
+                        "subject_id": subject_id,
+                        "strategy": "adaptive",
+                        "adaptive": {"rays": 8, "rounds": 2, "extra_rays": 0},
+                    },
+                ).json()
+                time.sleep(3)  # let the worker start simulating
+            api.post(f"/api/v1/regions/{region_id}/margins", json={"states": [[0.0, 0.0]]}).raise_for_status()
+            job_before = api.get(f"/api/v1/jobs/{job['id']}").json()["status"] if job else None
+            single = _single_state_load(base, key, region_id, requests, threads)
+            batch = _batch(base, key, region_id, batch_states)
+            job_after = api.get(f"/api/v1/jobs/{job['id']}").json()["status"] if job else None
+        finally:
+            server.send_signal(signal.SIGTERM)
+            try:
+                server.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(server.pid, signal.SIGKILL)
+    return {
+        "cpus": os.cpu_count(),
+        "load_average_1min": round(os.getloadavg()[0], 2),
+        "region": source,
+        "single_state": single,
+        "batch": batch,
+        "region_job_status": {"before": job_before, "after": job_after},
+    }

@@ -1,0 +1,113 @@
+"""What `balance serve` does before it listens: migrate, register controllers, provide the healthy reference."""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+from sqlalchemy import select
+
+from app import migrate
+from app.controllers import register_shipped
+from app.core.config import Settings
+from app.db import Database
+from app.jobs import queue
+from app.models import Controller, Job, Region
+from engine.profiles import MuscleProfile
+
+log = logging.getLogger("balance.bootstrap")
+REFERENCE_CONTROLLER = "method1"
+REFERENCE_TRIALS = 10_000
+REFERENCE_IDEMPOTENCY_KEY = "reference-region-method1"
+
+
+def import_reference(session, controller: Controller, directory: Path) -> Region:
+    payload = json.loads((directory / "region.json").read_text())
+    trials = directory / "trials.csv"
+    region = Region(
+        controller_id=controller.id,
+        strategy=payload["strategy"],
+        is_reference=True,
+        polygons=payload["polygons"],
+        figures=payload["figures"],
+        provenance={**payload["provenance"], "imported_from": str(directory)},
+        trials_csv=trials.read_text() if trials.is_file() else None,
+    )
+    session.add(region)
+    session.flush()
+    return region
+
+
+def ensure_reference(db: Database, settings: Settings) -> str:
+    """Import trained/method1/reference/region.json, or queue a dense healthy region job (once)."""
+    with db.write() as session:
+        controller = session.scalar(select(Controller).where(Controller.name == REFERENCE_CONTROLLER))
+        if controller is None:
+            return "no method1 controller: no reference region"
+        existing = session.scalar(
+            select(Region).where(Region.is_reference.is_(True), Region.controller_id == controller.id)
+        )
+        if existing is not None:
+            return f"reference region #{existing.id}"
+        directory = Path(controller.path) / "reference"
+        if (directory / "region.json").is_file():
+            return f"imported reference region #{import_reference(session, controller, directory).id}"
+        pending = session.scalar(
+            select(Job).where(Job.idempotency_key == REFERENCE_IDEMPOTENCY_KEY, Job.status.in_(("queued", "running")))
+        )
+        if pending is not None:
+            return f"reference region job #{pending.id} pending"
+        params = {
+            "controller": controller.name,
+            "controller_path": controller.path,
+            "controller_sha256": controller.sha256,
+            "strategy": "dense",
+            "trials": REFERENCE_TRIALS,
+            "seed": 0,
+            "adaptive": None,
+            "profile": MuscleProfile().model_dump(),
+            "reference": True,
+            "sim_workers": settings.sim_workers,
+        }
+        job, _ = queue.submit(session, None, "region", params, None, None, priority=-1)
+        job.idempotency_key = REFERENCE_IDEMPOTENCY_KEY
+        return f"queued reference region job #{job.id}"
+
+
+FIRST_CLINIC = "Local clinic"
+FIRST_EMAIL = "admin@localhost"
+
+
+def ensure_first_user(db: Database, settings: Settings) -> str:
+    """On an empty database, create one clinic user so that a fresh `balance serve` can be logged into.
+
+    The key is printed once and written to DATA_DIR/first-api-key.txt (readable by the owner only).
+    """
+    from app.accounts import create_user
+    from app.models import User
+
+    with db.write() as session:
+        if session.scalar(select(User).limit(1)) is not None:
+            return "users: existing"
+        _, key = create_user(session, FIRST_CLINIC, FIRST_EMAIL)
+    path = Path(settings.data_dir) / "first-api-key.txt"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(key + "\n")
+    path.chmod(0o600)
+    return f"first user {FIRST_EMAIL} ({FIRST_CLINIC}); API key (also in {path}): {key}"
+
+
+def prepare(settings: Settings) -> list[str]:
+    url = settings.resolved_database_url()
+    migrate.upgrade(url)
+    db = Database(url)
+    try:
+        with db.write() as session:
+            names = [c.name for c in register_shipped(session, Path(settings.trained_dir))]
+        notes = [f"controllers: {', '.join(names)}", ensure_reference(db, settings), ensure_first_user(db, settings)]
+    finally:
+        db.dispose()
+    for note in notes:
+        log.info(note)
+    return notes

@@ -1,0 +1,160 @@
+"""`balance`: the engine's commands plus the service's (serve, worker, db, users, bench api)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import sys
+
+from engine import cli as engine_cli
+
+
+def _settings(args: argparse.Namespace):
+    from app.core.config import Settings
+
+    overrides = {}
+    for name in ("host", "port", "workers", "data_dir", "database_url"):
+        value = getattr(args, name, None)
+        if value is not None:
+            overrides[name] = value
+    return Settings(**overrides)
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from app.bootstrap import prepare
+    from app.jobs.worker import spawn_workers
+    from app.main import create_app
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+    settings = _settings(args)
+    for note in prepare(settings):
+        print(note, flush=True)
+    workers = spawn_workers(settings, settings.workers)
+    print(f"{len(workers)} worker process(es); listening on http://{settings.host}:{settings.port}", flush=True)
+    try:
+        uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="info")
+    finally:
+        for process in workers:
+            process.terminate()
+        for process in workers:
+            process.join(timeout=15)
+    return 0
+
+
+def cmd_worker(args: argparse.Namespace) -> int:
+    from app.jobs.worker import run_worker
+
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    run_worker(_settings(args), max_jobs=args.max_jobs)
+    return 0
+
+
+def cmd_db_upgrade(args: argparse.Namespace) -> int:
+    from app import migrate
+
+    url = _settings(args).resolved_database_url()
+    migrate.upgrade(url, args.revision)
+    print(f"upgraded {url} to {args.revision}")
+    return 0
+
+
+def cmd_db_downgrade(args: argparse.Namespace) -> int:
+    from app import migrate
+
+    url = _settings(args).resolved_database_url()
+    migrate.downgrade(url, args.revision)
+    print(f"downgraded {url} to {args.revision}")
+    return 0
+
+
+def cmd_users_create(args: argparse.Namespace) -> int:
+    from app import migrate
+    from app.accounts import create_user
+    from app.db import Database
+
+    url = _settings(args).resolved_database_url()
+    migrate.upgrade(url)
+    db = Database(url)
+    try:
+        with db.write() as session:
+            user, key = create_user(session, args.clinic, args.email)
+            payload = {"clinic": args.clinic, "email": user.email, "api_key": key}
+    except ValueError as e:
+        raise SystemExit(str(e)) from None
+    finally:
+        db.dispose()
+    if args.json:
+        print(json.dumps(payload))
+    else:
+        print(f"API key for {user.email} ({args.clinic}), shown once:\n{key}")
+    return 0
+
+
+def cmd_bench_api(args: argparse.Namespace) -> int:
+    from app.bench import bench_api
+
+    result = bench_api(args.requests, args.threads, args.batch_states, with_job=not args.no_job)
+    print(json.dumps(result, indent=2) if args.json else "\n".join(f"{k}: {v}" for k, v in result.items()))
+    return 0
+
+
+def _service_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--data-dir", help="default ./data (BALANCE_DATA_DIR)")
+    p.add_argument("--database-url", help="default sqlite:///DATA_DIR/balance.db (BALANCE_DATABASE_URL)")
+
+
+def parser() -> argparse.ArgumentParser:
+    cli = engine_cli.command_line()
+    p, sub = cli.parser, cli.commands
+
+    serve = sub.add_parser("serve", help="the API and dashboard, with N job workers")
+    serve.add_argument("--host", help="default 127.0.0.1 (BALANCE_HOST)")
+    serve.add_argument("--port", type=engine_cli.int_range(1, 65535, "--port"))
+    serve.add_argument("--workers", type=engine_cli.int_range(0, 64, "--workers"), help="default 1 (BALANCE_WORKERS)")
+    _service_options(serve)
+    serve.set_defaults(fn=cmd_serve)
+
+    worker = sub.add_parser("worker", help="one job worker in the foreground")
+    worker.add_argument("--max-jobs", type=engine_cli.int_range(1, 10**9, "--max-jobs"), help="exit after N jobs")
+    _service_options(worker)
+    worker.set_defaults(fn=cmd_worker)
+
+    db = sub.add_parser("db", help="the service database").add_subparsers(dest="db_command", required=True)
+    up = db.add_parser("upgrade", help="apply the Alembic migrations")
+    up.add_argument("--revision", default="head")
+    _service_options(up)
+    up.set_defaults(fn=cmd_db_upgrade)
+    down = db.add_parser("downgrade", help="revert migrations")
+    down.add_argument("--revision", default="base")
+    _service_options(down)
+    down.set_defaults(fn=cmd_db_downgrade)
+
+    users = sub.add_parser("users", help="clinic users").add_subparsers(dest="users_command", required=True)
+    create = users.add_parser("create", help="add a user (and the clinic if new); prints a new API key once")
+    create.add_argument("--clinic", required=True)
+    create.add_argument("--email", required=True)
+    create.add_argument("--json", action="store_true")
+    _service_options(create)
+    create.set_defaults(fn=cmd_users_create)
+
+    ba = cli.bench.add_parser("api", help="margin requests per second and latency, and one large batch, over HTTP")
+    ba.add_argument("--requests", type=engine_cli.int_range(10, 10**6, "--requests"), default=2000)
+    ba.add_argument("--threads", type=engine_cli.int_range(1, 64, "--threads"), default=8)
+    ba.add_argument("--batch-states", type=engine_cli.int_range(1, 10**6, "--batch-states"), default=100_000)
+    ba.add_argument("--no-job", action="store_true", help="do not run a region job during the measurement")
+    ba.add_argument("--json", action="store_true")
+    ba.set_defaults(fn=cmd_bench_api)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    return args.fn(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,48 @@
+"""Controllers known to the service: the shipped ones in trained/*/controller.pt, and trained ones."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from app.models import Controller
+from engine.controller import BASELINE, CONTROLLER_FILE, controller_hash
+
+
+def read_metadata_or_empty(directory: Path) -> dict:
+    path = directory / "metadata.json"
+    try:
+        return json.loads(path.read_text()) if path.is_file() else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def upsert_controller(session: Session, directory: Path, shipped: bool) -> Controller:
+    """Register (or refresh the hash and metadata of) the controller in `directory`."""
+    name = directory.name
+    sha = controller_hash(directory)
+    row = session.scalar(select(Controller).where(Controller.name == name))
+    if row is None:
+        row = Controller(name=name, path=str(directory.resolve()), sha256=sha, shipped=shipped)
+        session.add(row)
+    row.path, row.sha256, row.metadata_json = str(directory.resolve()), sha, read_metadata_or_empty(directory)
+    session.flush()
+    return row
+
+
+def register_shipped(session: Session, trained_dir: Path) -> list[Controller]:
+    """The baseline and every trained/<name>/controller.pt."""
+    rows = []
+    baseline = session.scalar(select(Controller).where(Controller.name == BASELINE))
+    if baseline is None:
+        baseline = Controller(name=BASELINE, path=BASELINE, sha256=controller_hash(BASELINE), shipped=True)
+        baseline.metadata_json = {"description": "target posture held by stable PD, Eq. 7 solved exactly"}
+        session.add(baseline)
+        session.flush()
+    rows.append(baseline)
+    for path in sorted(trained_dir.glob(f"*/{CONTROLLER_FILE}")):
+        rows.append(upsert_controller(session, path.parent, shipped=True))
+    return rows

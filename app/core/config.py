@@ -1,0 +1,38 @@
+"""Service settings, read from the environment (prefix BALANCE_) or a .env file."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="BALANCE_", env_file=".env", extra="ignore")
+
+    data_dir: Path = Field(Path("./data"), description="database, imported references and trained controllers")
+    database_url: str | None = Field(None, description="SQLAlchemy URL; default sqlite:///<data_dir>/balance.db")
+    trained_dir: Path = Field(Path("./trained"), description="shipped controllers: <trained_dir>/<name>/controller.pt")
+    workers: int = Field(1, ge=0, le=64, description="worker processes started by `balance serve`")
+    sim_workers: int = Field(1, ge=1, le=64, description="simulation processes per job (default for job params)")
+    max_states_per_request: int = Field(100_000, ge=1, le=10_000_000)
+    max_body_bytes: int = Field(16 * 1024 * 1024, ge=1024, description="larger request bodies are rejected (422)")
+    lease_seconds: float = Field(30.0, gt=0, description="a running job whose worker is silent this long is reaped")
+    heartbeat_seconds: float = Field(1.0, gt=0, description="how often a worker writes progress and renews its lease")
+    poll_seconds: float = Field(0.5, gt=0, description="how often an idle worker looks for queued jobs")
+    cancel_grace_seconds: float = Field(5.0, ge=0, description="after a cancel, wait this long before terminating")
+    max_attempts: int = Field(3, ge=1, le=100, description="runs of a job (first + re-queues after lost leases)")
+    host: str = "127.0.0.1"
+    port: int = Field(8000, ge=1, le=65535)
+
+    def resolved_database_url(self) -> str:
+        if self.database_url:
+            return self.database_url
+        return f"sqlite:///{(self.data_dir / 'balance.db').resolve()}"
+
+
+@lru_cache
+def get_settings() -> Settings:
+    return Settings()

@@ -1,0 +1,156 @@
+"""Executors run one job's task somewhere and report back; the worker only sees this narrow interface.
+
+`Executor.start(kind, params) -> JobHandle`; a handle is polled for progress and its outcome, and can be
+asked to cancel (cooperatively) or be terminated. LocalExecutor runs each job in a spawned child process,
+so a crash (even a segfault) is a job error rather than a dead worker. A Ray executor would start a
+remote task or actor in `start`, read progress from an actor or queue in `poll`, and map `request_cancel`
+and `terminate` onto a cancel flag and `ray.cancel(force=True)`.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import queue
+import signal
+import sys
+import threading
+import traceback
+from dataclasses import dataclass
+from typing import Protocol
+
+
+@dataclass(frozen=True)
+class ProgressEvent:
+    fraction: float
+    message: str
+
+
+@dataclass(frozen=True)
+class Outcome:
+    status: str  # succeeded | failed | cancelled
+    result: dict | None = None
+    error: str | None = None
+
+
+class JobHandle(Protocol):
+    def poll(self) -> list[ProgressEvent]:
+        """Progress reported since the last call (non-blocking)."""
+        ...
+
+    def outcome(self) -> Outcome | None:
+        """None while running."""
+        ...
+
+    def request_cancel(self) -> None: ...
+
+    def terminate(self) -> None: ...
+
+
+class Executor(Protocol):
+    def start(self, kind: str, params: dict) -> JobHandle: ...
+
+
+class LocalExecutor:
+    """Each job in its own spawned process (never fork: torch's threads)."""
+
+    def __init__(self) -> None:
+        self._context = mp.get_context("spawn")
+
+    def start(self, kind: str, params: dict) -> LocalJobHandle:
+        events = self._context.Queue()
+        cancel = self._context.Event()
+        process = self._context.Process(
+            target=_child_main, args=(kind, params, events, cancel), name=f"balance-job-{kind}", daemon=False
+        )
+        process.start()
+        return LocalJobHandle(process, events, cancel)
+
+
+class LocalJobHandle:
+    def __init__(self, process, events, cancel):
+        self.process, self._events, self._cancel = process, events, cancel
+        self._outcome: Outcome | None = None
+        self._terminated = False
+
+    @property
+    def pid(self) -> int | None:
+        return self.process.pid
+
+    def poll(self) -> list[ProgressEvent]:
+        progress: list[ProgressEvent] = []
+        while True:
+            try:
+                kind, payload = self._events.get_nowait()
+            except queue.Empty:
+                break
+            if kind == "progress":
+                progress.append(ProgressEvent(*payload))
+            elif self._outcome is None:
+                self._outcome = Outcome(**payload)
+        return progress
+
+    def outcome(self) -> Outcome | None:
+        if self._outcome is None and not self.process.is_alive():
+            self.poll()  # the last message may arrive just after the exit
+            if self._outcome is None:
+                code = self.process.exitcode
+                self._outcome = (
+                    Outcome("cancelled", error="terminated after cancel")
+                    if self._terminated
+                    else Outcome("failed", error=f"job process exited with code {code} and no result")
+                )
+        if self._outcome is not None:
+            self.process.join(timeout=5)
+        return self._outcome
+
+    def request_cancel(self) -> None:
+        self._cancel.set()
+
+    def terminate(self) -> None:
+        self._terminated = True
+        if self.process.is_alive():
+            self.process.terminate()  # SIGTERM: the child unwinds, closing its simulation pool
+            self.process.join(timeout=10)
+        if self.process.is_alive():
+            self.process.kill()
+            self.process.join(timeout=5)
+
+
+def _exit_when_parent_dies() -> None:
+    parent = mp.parent_process()
+    if parent is None:
+        return
+
+    def watch() -> None:
+        parent.join()
+        os._exit(70)  # the worker died: do not keep simulating for nobody
+
+    threading.Thread(target=watch, daemon=True, name="parent-watch").start()
+
+
+def _child_main(kind: str, params: dict, events, cancel) -> None:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+    _exit_when_parent_dies()
+    import torch
+
+    torch.set_num_threads(1)
+    from app.jobs.tasks import TASKS, Cancelled
+
+    def progress(fraction: float, message: str) -> None:
+        if cancel.is_set():
+            raise Cancelled()
+        events.put(("progress", (float(fraction), str(message))))
+
+    try:
+        result = TASKS[kind](params, progress)
+        events.put(("outcome", {"status": "succeeded", "result": result}))
+    except Cancelled:
+        events.put(("outcome", {"status": "cancelled", "error": "cancelled on request"}))
+    except SystemExit:
+        raise
+    except BaseException as e:
+        events.put(("outcome", {"status": "failed", "error": f"{type(e).__name__}: {e}\n{traceback.format_exc()}"}))
+    events.close()
+    events.join_thread()

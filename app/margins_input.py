@@ -1,0 +1,57 @@
+"""Parsing margin queries: JSON states or trajectory, or a CSV with columns time, com_x, com_v."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+
+import numpy as np
+
+from app.api.errors import validation_error
+from app.schemas import MarginsRequest
+
+CSV_COLUMNS = ("time", "com_x", "com_v")
+
+
+def from_request(body: MarginsRequest) -> tuple[np.ndarray, np.ndarray | None]:
+    """(states (N, 2), time (N,) or None)."""
+    if body.states is not None:
+        return np.asarray(body.states, dtype=float).reshape(-1, 2), None
+    t = body.trajectory
+    return np.column_stack([t.com_x, t.com_v]).astype(float), np.asarray(t.time, dtype=float)
+
+
+def from_csv(text: str, max_rows: int) -> tuple[np.ndarray, np.ndarray]:
+    reader = csv.DictReader(io.StringIO(text))
+    missing = [c for c in CSV_COLUMNS if c not in (reader.fieldnames or [])]
+    if missing:
+        raise validation_error("file", f"file: CSV needs columns {', '.join(CSV_COLUMNS)}; missing {missing}")
+    rows = []
+    for line, row in enumerate(reader, start=2):
+        if len(rows) >= max_rows:
+            raise validation_error(
+                "file", f"file: more than max_states_per_request={max_rows} rows", f"[1, {max_rows}] rows"
+            )
+        try:
+            values = [float(row[c]) for c in CSV_COLUMNS]
+        except (TypeError, ValueError):
+            raise validation_error("file", f"file: line {line}: time, com_x, com_v must be numbers") from None
+        if not all(math.isfinite(v) for v in values):
+            raise validation_error("file", f"file: line {line}: non-finite number", "finite numbers")
+        rows.append(values)
+    if not rows:
+        raise validation_error("file", "file: no rows", f"[1, {max_rows}] rows")
+    data = np.asarray(rows)
+    if np.any(np.diff(data[:, 0]) < 0):
+        raise validation_error("file", "file: time must be non-decreasing")
+    return data[:, 1:3], data[:, 0]
+
+
+def check_count(count: int, max_states: int, field: str) -> None:
+    if count > max_states:
+        raise validation_error(
+            field,
+            f"{field}: {count} states exceed max_states_per_request={max_states}",
+            f"[1, {max_states}] states",
+        )

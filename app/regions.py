@@ -1,0 +1,152 @@
+"""Stored regions: geometry, cached margin grids, comparisons, and turning rows into API bodies."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import threading
+from collections import OrderedDict
+
+import numpy as np
+from shapely.geometry.base import BaseGeometry
+
+from app.models import Region
+from app.schemas import AreaComparison, RegionComparison, RegionPublic, RegionSummary
+from engine.region.geometry import from_geojson, iou
+from engine.region.margins import RegionMargin, state_margins, trajectory_summary
+
+MARGIN_POLYGON = "br"  # margins are taken against the final balance region
+MARGIN_CACHE_SIZE = 32
+
+
+def polygon(region: Region, key: str) -> BaseGeometry | None:
+    data = region.polygons.get(key)
+    return from_geojson(data) if data is not None else None
+
+
+def omega_of(region: Region) -> float:
+    return float(region.figures["omega_per_s"])
+
+
+def pbr_key(region: Region) -> str | None:
+    return "pbr" if "pbr" in region.polygons else ("adaptive" if "adaptive" in region.polygons else None)
+
+
+class MarginCache:
+    """RegionMargin per region content (building one takes up to a second); keyed by the BR polygon and omega,
+    so that equal ids in different databases (tests, several services in one process) never collide."""
+
+    def __init__(self, size: int = MARGIN_CACHE_SIZE):
+        self.size = size
+        self._items: OrderedDict[str, RegionMargin] = OrderedDict()
+        self._lock = threading.Lock()
+
+    @staticmethod
+    def key(region: Region) -> str:
+        content = json.dumps([region.polygons.get(MARGIN_POLYGON), omega_of(region)], sort_keys=True)
+        return hashlib.sha256(content.encode()).hexdigest()
+
+    def get(self, region: Region) -> RegionMargin:
+        key = self.key(region)
+        with self._lock:
+            if key in self._items:
+                self._items.move_to_end(key)
+                return self._items[key]
+        built = RegionMargin.build(polygon(region, MARGIN_POLYGON), omega_of(region))
+        with self._lock:
+            self._items[key] = built
+            while len(self._items) > self.size:
+                self._items.popitem(last=False)
+        return built
+
+
+margin_cache = MarginCache()
+
+
+def _json_floats(values: np.ndarray) -> list:
+    values = np.asarray(values, dtype=float)
+    if np.isfinite(values).all():
+        return values.tolist()
+    return [v if math.isfinite(v) else None for v in values.tolist()]
+
+
+def margins_body(region: Region, states: np.ndarray, time: np.ndarray | None) -> dict:
+    prepared = margin_cache.get(region)
+    result = state_margins(prepared, states)
+    body = {
+        "region_id": region.id,
+        "count": len(states),
+        "omega_per_s": prepared.omega,
+        "states": {
+            "x_m": states[:, 0].tolist(),
+            "v_m_s": states[:, 1].tolist(),
+            "recoverable": result["recoverable"].tolist(),
+            "margin_m": _json_floats(result["margin_m"]),
+            "xcom_m": _json_floats(result["xcom_m"]),
+            "mos_toe_m": _json_floats(result["mos_toe_m"]),
+            "mos_heel_m": _json_floats(result["mos_heel_m"]),
+            "inside_lip": result["inside_lip"].tolist(),
+        },
+        "trajectory_summary": None,
+    }
+    if time is not None:
+        summary = trajectory_summary(prepared, time, states)
+        body["trajectory_summary"] = {
+            k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in summary.items()
+        }
+    return body
+
+
+def summary(region: Region) -> RegionSummary:
+    return RegionSummary(**_summary_fields(region))
+
+
+def public(region: Region) -> RegionPublic:
+    return RegionPublic(
+        **_summary_fields(region), polygons=region.polygons, figures=region.figures, provenance=region.provenance
+    )
+
+
+def _summary_fields(region: Region) -> dict:
+    pbr = polygon(region, pbr_key(region)) if pbr_key(region) else None
+    br = polygon(region, "br")
+    return {
+        "id": region.id,
+        "subject_id": region.subject_id,
+        "profile_version": region.profile.version if region.profile else None,
+        "controller": region.controller.name,
+        "strategy": region.strategy,
+        "is_reference": region.is_reference,
+        "job_id": region.job_id,
+        "created_at": region.created_at,
+        "pbr_area": float(pbr.area) if pbr is not None else None,
+        "br_area": float(br.area) if br is not None else None,
+        "links": {
+            "self": f"/api/v1/regions/{region.id}",
+            "margins": f"/api/v1/regions/{region.id}/margins",
+            "trials_csv": f"/api/v1/regions/{region.id}/trials.csv",
+        },
+    }
+
+
+def compare(a: Region, b: Region) -> RegionComparison:
+    """Areas, IoU and the area where each exceeds the other, for the PBR (or adaptive region) and the BR."""
+    rows = []
+    for name, key_a, key_b in (("pbr", pbr_key(a), pbr_key(b)), ("br", "br", "br")):
+        if key_a is None or key_b is None:
+            continue
+        pa, pb = polygon(a, key_a), polygon(b, key_b)
+        overlap = iou(pa, pb)
+        rows.append(
+            AreaComparison(
+                polygon=name,
+                area_a=float(pa.area),
+                area_b=float(pb.area),
+                intersection_area=float(pa.intersection(pb).area),
+                iou=None if math.isnan(overlap) else overlap,
+                a_exceeds_b_area=float(pa.difference(pb).area),
+                b_exceeds_a_area=float(pb.difference(pa).area),
+            )
+        )
+    return RegionComparison(a=summary(a), b=summary(b), comparisons=rows)

@@ -1,0 +1,391 @@
+"""The HTTP API over a real SQLite file: subjects, profiles, validation, isolation, idempotency, margins."""
+
+from __future__ import annotations
+
+import io
+
+from pathlib import Path
+
+import pytest
+from fastapi.testclient import TestClient
+from service_fixtures import OMEGA, insert_square_region, migrated_database, new_key, settings_for
+from sqlalchemy import func, select
+
+from app.main import create_app
+from app.models import Job, Profile, Subject
+
+
+@pytest.fixture()
+def service(tmp_path):
+    settings = settings_for(tmp_path, max_states_per_request=1000, max_body_bytes=200_000)
+    db = migrated_database(settings)
+    app = create_app(settings)
+    keys = {"a": new_key(db, "Clinic A", "a@example.org"), "b": new_key(db, "Clinic B", "b@example.org")}
+    with TestClient(app) as client:
+        yield client, db, keys
+    db.dispose()
+
+
+def auth(key: str) -> dict:
+    return {"X-API-Key": key}
+
+
+def counts(db) -> tuple[int, int, int]:
+    with db.read() as session:
+        return tuple(session.scalar(select(func.count()).select_from(t)) for t in (Subject, Profile, Job))
+
+
+def test_requires_api_key(service):
+    client, _, _ = service
+    assert client.get("/api/v1/subjects").status_code == 401
+    assert client.get("/api/v1/subjects", headers=auth("bk_wrong")).status_code == 401
+    assert client.get("/openapi.json").json()["paths"]["/api/v1/regions/{region_id}/margins"]
+
+
+def test_subject_crud_and_profile_versions(service):
+    client, _, keys = service
+    h = auth(keys["a"])
+    created = client.post("/api/v1/subjects", json={"label": "S-001", "profile": {"strength": 0.8}}, headers=h)
+    assert created.status_code == 201
+    subject = created.json()
+    assert subject["profile"]["version"] == 1 and subject["profile"]["profile"]["strength"] == 0.8
+    assert not subject["profile"]["healthy"]
+    sid = subject["id"]
+
+    updated = client.put(
+        f"/api/v1/subjects/{sid}/profile", json={"muscle_strength": {"soleus_r": 0.4}, "tau_act_scale": 2}, headers=h
+    )
+    assert updated.status_code == 200
+    assert updated.json()["profile"]["version"] == 2
+    versions = client.get(f"/api/v1/subjects/{sid}/profiles", headers=h).json()
+    assert [v["version"] for v in versions] == [1, 2]
+    assert versions[0]["profile"]["strength"] == 0.8  # the old version is kept as it was
+    assert versions[1]["profile"]["muscle_strength"] == {"soleus_r": 0.4}
+
+    renamed = client.patch(f"/api/v1/subjects/{sid}", json={"label": "S-001b", "notes": "left ankle"}, headers=h)
+    assert renamed.json()["label"] == "S-001b" and renamed.json()["profile"]["version"] == 2
+    assert client.get(f"/api/v1/subjects/{sid}", headers=h).json()["notes"] == "left ankle"
+    assert client.delete(f"/api/v1/subjects/{sid}", headers=h).status_code == 204
+    assert client.get(f"/api/v1/subjects/{sid}", headers=h).status_code == 404
+
+
+def test_pagination(service):
+    client, _, keys = service
+    h = auth(keys["a"])
+    for i in range(7):
+        assert client.post("/api/v1/subjects", json={"label": f"S{i}"}, headers=h).status_code == 201
+    page = client.get("/api/v1/subjects?limit=3&offset=5", headers=h).json()
+    assert page["total"] == 7 and page["limit"] == 3 and page["offset"] == 5
+    assert [s["label"] for s in page["items"]] == ["S5", "S6"]
+    bad = client.get("/api/v1/subjects?limit=0", headers=h)
+    assert bad.status_code == 422 and bad.json()["detail"][0]["allowed"] == "[1, 500]"
+
+
+@pytest.mark.parametrize(
+    ("body", "field", "needle"),
+    [
+        ({"label": "x", "profile": {"strength": 2.5}}, "profile.strength", "[0.0, 2.0]"),
+        ({"label": "x", "profile": {"tau_act_scale": 0.1}}, "profile.tau_act_scale", "[0.25, 4.0]"),
+        ({"label": "x", "profile": {"muscle_strength": {"biceps": 1.0}}}, "profile.muscle_strength", "unknown muscle"),
+        ({"label": "x", "profile": {"muscle_strength": {"soleus": 3.0}}}, "profile.muscle_strength", "[0.0, 2.0]"),
+        ({"label": "x", "profile": {"side_strength": {"up": 1.0}}}, "profile.side_strength", "unknown side"),
+        ({"label": "x", "profile": {"wings": 1}}, "profile.wings", "Extra inputs"),
+        ({"label": ""}, "label", "at least 1 character"),
+    ],
+)
+def test_invalid_subject_is_422_naming_field_and_nothing_stored(service, body, field, needle):
+    client, db, keys = service
+    before = counts(db)
+    r = client.post("/api/v1/subjects", json=body, headers=auth(keys["a"]))
+    assert r.status_code == 422
+    detail = r.json()["detail"][0]
+    assert detail["field"] == field
+    assert needle in detail["msg"] + detail.get("allowed", "")
+    assert counts(db) == before
+
+
+def test_non_finite_numbers_rejected(service):
+    client, db, keys = service
+    before = counts(db)
+    raw = '{"label": "x", "profile": {"strength": NaN}}'
+    r = client.post("/api/v1/subjects", content=raw, headers={**auth(keys["a"]), "content-type": "application/json"})
+    assert r.status_code == 422
+    assert r.json()["detail"][0]["field"] == "profile.strength"
+    assert "finite" in r.json()["detail"][0]["msg"] and r.json()["detail"][0]["allowed"] == "[0.0, 2.0]"
+    assert counts(db) == before
+
+
+def test_oversized_body_is_422_and_nothing_stored(service):
+    client, db, keys = service
+    before = counts(db)
+    r = client.post("/api/v1/subjects", json={"label": "x", "notes": "n" * 300_000}, headers=auth(keys["a"]))
+    assert r.status_code == 422
+    assert "max_body_bytes=200000" in r.json()["detail"][0]["msg"]
+    assert counts(db) == before
+
+
+def test_profile_update_rejected_keeps_version(service):
+    client, _, keys = service
+    h = auth(keys["a"])
+    sid = client.post("/api/v1/subjects", json={"label": "x"}, headers=h).json()["id"]
+    r = client.put(f"/api/v1/subjects/{sid}/profile", json={"tau_deact_scale": 9}, headers=h)
+    assert r.status_code == 422 and r.json()["detail"][0]["allowed"] == "[0.25, 4.0]"
+    assert len(client.get(f"/api/v1/subjects/{sid}/profiles", headers=h).json()) == 1
+
+
+def test_clinic_isolation_is_404(service):
+    client, db, keys = service
+    a, b = auth(keys["a"]), auth(keys["b"])
+    sid = client.post("/api/v1/subjects", json={"label": "A's subject"}, headers=a).json()["id"]
+    job = client.post("/api/v1/jobs", json={"kind": "region", "subject_id": sid, "trials": 16}, headers=a).json()
+    with db.read() as session:
+        clinic_a = session.get(Subject, sid).clinic_id
+    region_id = insert_square_region(db, clinic_a, sid)
+    for method, path in [
+        ("get", f"/api/v1/subjects/{sid}"),
+        ("patch", f"/api/v1/subjects/{sid}"),
+        ("put", f"/api/v1/subjects/{sid}/profile"),
+        ("delete", f"/api/v1/subjects/{sid}"),
+        ("get", f"/api/v1/subjects/{sid}/regions"),
+        ("get", f"/api/v1/jobs/{job['id']}"),
+        ("post", f"/api/v1/jobs/{job['id']}/cancel"),
+        ("get", f"/api/v1/regions/{region_id}"),
+        ("get", f"/api/v1/regions/{region_id}/trials.csv"),
+        ("get", f"/api/v1/regions/compare?a={region_id}&b={region_id}"),
+    ]:
+        kwargs = {"json": {}} if method in ("patch", "put") else {}
+        assert client.request(method, path, headers=b, **kwargs).status_code == 404, path
+    r = client.post(f"/api/v1/regions/{region_id}/margins", json={"states": [[0, 0]]}, headers=b)
+    assert r.status_code == 404
+    # B cannot queue work on A's subject either, and nothing is written.
+    before = counts(db)
+    assert client.post("/api/v1/jobs", json={"kind": "region", "subject_id": sid}, headers=b).status_code == 404
+    assert counts(db) == before
+    assert client.get("/api/v1/subjects", headers=b).json()["total"] == 0
+    assert client.get("/api/v1/jobs", headers=b).json()["total"] == 0
+    assert client.get(f"/api/v1/subjects/{sid}", headers=a).status_code == 200
+
+
+def test_job_idempotency_key_header_and_field(service):
+    client, _db, keys = service
+    h = auth(keys["a"])
+    sid = client.post("/api/v1/subjects", json={"label": "x"}, headers=h).json()["id"]
+    body = {"kind": "region", "subject_id": sid, "strategy": "adaptive", "adaptive": {"rays": 8, "rounds": 2}}
+    first = client.post("/api/v1/jobs", json=body, headers={**h, "Idempotency-Key": "visit-1"})
+    again = client.post("/api/v1/jobs", json=body, headers={**h, "Idempotency-Key": "visit-1"})
+    assert first.status_code == 202 and again.status_code == 200
+    assert first.json()["id"] == again.json()["id"]
+    by_field = client.post("/api/v1/jobs", json={**body, "idempotency_key": "visit-1"}, headers=h)
+    assert by_field.json()["id"] == first.json()["id"]
+    other = client.post("/api/v1/jobs", json={**body, "idempotency_key": "visit-2"}, headers=h)
+    assert other.status_code == 202 and other.json()["id"] != first.json()["id"]
+    # The same key in another clinic is another job.
+    b_sid = client.post("/api/v1/subjects", json={"label": "y"}, headers=auth(keys["b"])).json()["id"]
+    b_job = client.post(
+        "/api/v1/jobs", json={**body, "subject_id": b_sid}, headers={**auth(keys["b"]), "Idempotency-Key": "visit-1"}
+    )
+    assert b_job.status_code == 202 and b_job.json()["id"] != first.json()["id"]
+    job = first.json()
+    assert job["status"] == "queued" and job["params"]["profile_version"] == 1
+    assert job["links"]["self"] == f"/api/v1/jobs/{job['id']}"
+    listed = client.get("/api/v1/jobs?status=queued", headers=h).json()
+    assert listed["total"] == 2
+    cancelled = client.post(f"/api/v1/jobs/{job['id']}/cancel", headers=h).json()
+    assert cancelled["status"] == "cancelled"
+
+
+def test_job_validation(service):
+    client, db, keys = service
+    h = auth(keys["a"])
+    sid = client.post("/api/v1/subjects", json={"label": "x"}, headers=h).json()["id"]
+    before = counts(db)
+    for body, field in [
+        ({"kind": "region", "subject_id": sid, "trials": 5}, "region.trials"),
+        ({"kind": "region", "subject_id": sid, "controller": "nope"}, "controller"),
+        ({"kind": "region", "subject_id": sid, "adaptive": {"rays": 1}}, "region.adaptive.rays"),
+        ({"kind": "paint"}, "body"),
+    ]:
+        r = client.post("/api/v1/jobs", json=body, headers=h)
+        assert r.status_code == 422, body
+        assert r.json()["detail"][0]["field"] == field, r.json()
+    assert counts(db) == before
+
+
+def test_margins_on_a_square_region_match_hand_computation(service):
+    client, db, keys = service
+    h = auth(keys["a"])
+    sid = client.post("/api/v1/subjects", json={"label": "x"}, headers=h).json()["id"]
+    with db.read() as session:
+        clinic_id = session.get(Subject, sid).clinic_id
+    region_id = insert_square_region(db, clinic_id, sid)
+    # Normalised square: x in [-0.05, 0.10], v / omega in [-0.1, 0.1].
+    r = client.post(
+        f"/api/v1/regions/{region_id}/margins", json={"states": [[0.0, 0.0], [0.2, 0.0], [0.0, 0.15]]}, headers=h
+    )
+    assert r.status_code == 200, r.text
+    s = r.json()["states"]
+    assert s["recoverable"] == [True, False, True]
+    assert s["margin_m"] == pytest.approx([0.05, -0.10, 0.05], abs=1e-9)  # (0, 0.15): v/omega = 0.05
+    assert s["xcom_m"] == pytest.approx([0.0, 0.2, 0.05])
+    assert s["mos_toe_m"] == pytest.approx([0.15, -0.05, 0.10])
+    assert s["mos_heel_m"] == pytest.approx([0.049, 0.249, 0.099])
+    assert s["inside_lip"] == [True, False, True]
+
+    trajectory = {"time": [0.0, 1.0, 2.0, 3.0], "com_x": [0.0, 0.05, 0.2, 0.0], "com_v": [0.0, 0.0, 0.0, 0.0]}
+    t = client.post(f"/api/v1/regions/{region_id}/margins", json={"trajectory": trajectory}, headers=h).json()
+    summary = t["trajectory_summary"]
+    assert summary["samples"] == 4 and summary["first_exit_time_s"] == 2.0
+    assert summary["min_margin_m"] == pytest.approx(-0.10) and summary["min_margin_time_s"] == 2.0
+    assert summary["fraction_inside"] == pytest.approx(2 / 3)
+
+    csv_text = "time,com_x,com_v\n0,0.0,0.0\n1,0.05,0\n2,0.2,0\n3,0,0\n"
+    upload = client.post(
+        f"/api/v1/regions/{region_id}/margins",
+        files={"file": ("walk.csv", io.BytesIO(csv_text.encode()), "text/csv")},
+        headers=h,
+    ).json()
+    assert upload["trajectory_summary"] == summary and upload["count"] == 4
+
+    listed = client.get(f"/api/v1/subjects/{sid}/regions", headers=h).json()
+    assert listed["total"] == 1 and listed["items"][0]["br_area"] == pytest.approx(0.15 * 0.6)
+    region = client.get(f"/api/v1/regions/{region_id}", headers=h).json()
+    assert region["polygons"]["br"]["type"] == "Polygon" and region["figures"]["omega_per_s"] == OMEGA
+
+
+def test_margins_limits_and_validation(service):
+    client, db, keys = service
+    h = auth(keys["a"])
+    region_id = insert_square_region(db, None, None)  # the healthy reference: visible to every clinic
+    too_many = client.post(f"/api/v1/regions/{region_id}/margins", json={"states": [[0, 0]] * 1001}, headers=h)
+    assert too_many.status_code == 422
+    assert "max_states_per_request=1000" in too_many.json()["detail"][0]["msg"]
+    nan = client.post(
+        f"/api/v1/regions/{region_id}/margins",
+        content='{"states": [[0, NaN]]}',
+        headers={**h, "content-type": "application/json"},
+    )
+    assert nan.status_code == 422 and nan.json()["detail"][0]["field"] == "states[0][1]"
+    both = client.post(f"/api/v1/regions/{region_id}/margins", json={}, headers=h)
+    assert both.status_code == 422 and "exactly one" in both.json()["detail"][0]["msg"]
+    bad_csv = client.post(
+        f"/api/v1/regions/{region_id}/margins", content="t,x\n1,2\n", headers={**h, "content-type": "text/csv"}
+    )
+    assert bad_csv.status_code == 422 and "time, com_x, com_v" in bad_csv.json()["detail"][0]["msg"]
+
+
+def test_compare_two_regions(service):
+    client, db, keys = service
+    h = auth(keys["a"])
+    sid = client.post("/api/v1/subjects", json={"label": "x"}, headers=h).json()["id"]
+    with db.read() as session:
+        clinic_id = session.get(Subject, sid).clinic_id
+    a = insert_square_region(db, clinic_id, sid)
+    b = insert_square_region(db, None, None)
+    result = client.get(f"/api/v1/regions/compare?a={a}&b={b}", headers=h).json()
+    br = next(c for c in result["comparisons"] if c["polygon"] == "br")
+    assert br["iou"] == pytest.approx(1.0) and br["a_exceeds_b_area"] == pytest.approx(0.0)
+    assert br["area_a"] == pytest.approx(0.09)
+
+
+def test_serve_bootstrap_imports_reference_or_queues_it_once(tmp_path):
+    import json
+    import shutil
+
+    from service_fixtures import ROOT, square_geojson
+
+    from app.bootstrap import REFERENCE_IDEMPOTENCY_KEY, prepare
+
+    trained = tmp_path / "trained"
+    (trained / "method1").mkdir(parents=True)
+    shutil.copy(ROOT / "trained" / "method1" / "controller.pt", trained / "method1" / "controller.pt")
+    queued_settings = settings_for(tmp_path / "queued").model_copy(update={"trained_dir": trained})
+    notes = prepare(queued_settings)
+    assert "method1" in notes[0] and notes[1].startswith("queued reference region job")
+    assert notes[2].startswith("first user admin@localhost")  # a fresh start can be logged into at once
+    again = prepare(queued_settings)
+    assert again[1].endswith("pending")  # a restart does not queue it twice
+    assert again[2] == "users: existing"  # ... nor create another first user
+    first_key = (Path(queued_settings.data_dir) / "first-api-key.txt").read_text().strip()
+    with TestClient(create_app(queued_settings)) as client:
+        assert client.get("/api/v1/subjects", headers=auth(first_key)).status_code == 200
+    db = migrated_database(queued_settings)
+    with db.read() as session:
+        jobs = session.scalars(select(Job)).all()
+        assert [j.idempotency_key for j in jobs] == [REFERENCE_IDEMPOTENCY_KEY]
+        assert jobs[0].params["reference"] is True and jobs[0].params["strategy"] == "dense"
+    db.dispose()
+
+    reference = trained / "method1" / "reference"
+    reference.mkdir()
+    square = square_geojson(-0.05, 0.1, -0.3, 0.3)
+    payload = {
+        "strategy": "dense",
+        "polygons": {"pbr": square, "br": square, "coverage": square},
+        "figures": {"omega_per_s": OMEGA},
+        "provenance": {"controller": "trained/method1"},
+    }
+    (reference / "region.json").write_text(json.dumps(payload))
+    (reference / "trials.csv").write_text("trial,success\n0,1\n")
+    imported_settings = settings_for(tmp_path / "imported").model_copy(update={"trained_dir": trained})
+    assert prepare(imported_settings)[1].startswith("imported reference region")
+    app = create_app(imported_settings)
+    db = app.state.db
+    key = new_key(db, "Clinic R", "r@example.org")
+    with TestClient(app) as client:
+        ref = client.get("/api/v1/regions/reference?controller=method1", headers=auth(key)).json()
+        assert ref["is_reference"] and ref["br_area"] == pytest.approx(0.09)
+        assert client.get(ref["links"]["trials_csv"], headers=auth(key)).text.startswith("trial,success")
+
+
+def test_restart_keeps_queued_jobs_and_regions(service, tmp_path):
+    client, db, keys = service
+    h = auth(keys["a"])
+    sid = client.post("/api/v1/subjects", json={"label": "x"}, headers=h).json()["id"]
+    job_id = client.post("/api/v1/jobs", json={"kind": "region", "subject_id": sid}, headers=h).json()["id"]
+    with db.read() as session:
+        region_id = insert_square_region(db, session.get(Subject, sid).clinic_id, sid)
+    settings = client.app.state.settings
+    with TestClient(create_app(settings)) as restarted:
+        assert restarted.get(f"/api/v1/jobs/{job_id}", headers=h).json()["status"] == "queued"
+        assert restarted.get(f"/api/v1/regions/{region_id}", headers=h).status_code == 200
+
+
+def test_margin_cache_keys_on_region_content_not_id():
+    from service_fixtures import square_geojson
+
+    from app.models import Region
+    from app.regions import MarginCache
+
+    def region(x1: float) -> Region:
+        square = square_geojson(-0.05, x1, -0.3, 0.3)
+        return Region(id=1, polygons={"br": square}, figures={"omega_per_s": OMEGA})
+
+    cache = MarginCache()
+    small, large = cache.get(region(0.10)), cache.get(region(0.30))  # same id, as in two databases
+    assert small is not large
+    assert small.signed_distance([[0.2, 0.0]])[0] < 0 < large.signed_distance([[0.2, 0.0]])[0]
+    assert cache.get(region(0.10)) is small
+
+
+def test_dashboard_forms_without_a_browser(service):
+    client, _, keys = service
+    sid = client.post("/api/v1/subjects", json={"label": "Dash"}, headers=auth(keys["a"])).json()["id"]
+    assert "api_key" in client.get("/").text  # the login form
+    assert client.post("/login", data={"api_key": "bk_wrong"}).status_code == 401
+    logged_in = client.post("/login", data={"api_key": keys["a"]}, follow_redirects=False)
+    assert logged_in.status_code == 303 and "httponly" in logged_in.headers["set-cookie"].lower()
+    assert f"/subjects/{sid}" in client.get("/").text
+    queued = client.post(
+        f"/subjects/{sid}/jobs",
+        data={"controller": "method1", "strategy": "adaptive", "trials": 100},
+        follow_redirects=False,
+    )
+    assert queued.status_code == 303
+    jobs = client.get("/api/v1/jobs").json()  # the cookie authenticates the API too
+    assert jobs["total"] == 1 and jobs["items"][0]["params"]["strategy"] == "adaptive"
+    page = client.get(f"/subjects/{sid}").text
+    assert f'data-job="{jobs["items"][0]["id"]}"' in page and "/static/plotly-" in page
+    script = client.get(page.split('<script src="')[1].split('"')[0])
+    assert script.status_code == 200 and len(script.text) > 1_000_000
+    assert "https://cdn" not in page
+    client.cookies.clear()

@@ -1,0 +1,187 @@
+"""Jobs end to end with real worker processes: a region job through the API, a worker killed mid-job and
+its job recovered by another after the lease expired, and cancellation of a running job."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+from service_fixtures import ROOT, migrated_database, new_key, settings_for
+
+from app.main import create_app
+from engine.region.geometry import from_geojson
+from engine.region.margins import RegionMargin, state_margins
+
+LEASE_S = 3.0
+WORKER_ENV = {
+    "BALANCE_LEASE_SECONDS": str(LEASE_S),
+    "BALANCE_HEARTBEAT_SECONDS": "0.5",
+    "BALANCE_POLL_SECONDS": "0.2",
+    "BALANCE_CANCEL_GRACE_SECONDS": "1",
+    "BALANCE_MAX_ATTEMPTS": "3",
+    "OMP_NUM_THREADS": "1",
+}
+SMALL_ADAPTIVE = {"rays": 8, "rounds": 2, "extra_rays": 0}  # 16 trials
+
+
+class Workers:
+    """Worker processes started by this test (and only those are stopped)."""
+
+    def __init__(self, data_dir: Path):
+        self.data_dir = data_dir
+        self.processes: list[subprocess.Popen] = []
+
+    def start(self) -> subprocess.Popen:
+        log = (self.data_dir / f"worker{len(self.processes)}.log").open("w")
+        process = subprocess.Popen(
+            [sys.executable, "-m", "app.cli", "worker", "--data-dir", str(self.data_dir)],
+            cwd=ROOT,
+            env={**os.environ, **WORKER_ENV},
+            stdout=log,
+            stderr=subprocess.STDOUT,
+        )
+        self.processes.append(process)
+        return process
+
+    def stop_all(self) -> None:
+        for process in self.processes:
+            if process.poll() is None:
+                process.send_signal(signal.SIGTERM)
+        for process in self.processes:
+            try:
+                process.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                process.kill()
+
+
+def children_of(pid: int) -> list[int]:
+    out = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(entry.name))
+    return out
+
+
+def alive(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+@pytest.fixture(scope="module")
+def service(tmp_path_factory):
+    tmp_path = tmp_path_factory.mktemp("jobs")
+    settings = settings_for(tmp_path)
+    db = migrated_database(settings)
+    key = new_key(db, "Clinic J", "j@example.org")
+    workers = Workers(settings.data_dir)
+    with TestClient(create_app(settings)) as client:
+        client.headers["X-API-Key"] = key
+        yield client, workers
+    workers.stop_all()
+    db.dispose()
+
+
+def wait_for(client, job_id: int, condition, timeout: float, seen: list | None = None) -> dict:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        job = client.get(f"/api/v1/jobs/{job_id}").json()
+        if seen is not None:
+            seen.append((job["status"], job["progress"], job["attempts"], job["message"], job["eta_s"]))
+        if condition(job):
+            return job
+        time.sleep(0.25)
+    raise AssertionError(f"job {job_id} did not get there in {timeout} s: {job}")
+
+
+def test_region_job_survives_a_killed_worker_and_its_region_serves_margins(service):
+    client, workers = service
+    profile = {"strength": 0.9}
+    subject = client.post("/api/v1/subjects", json={"label": "J-1", "profile": profile}).json()
+    first = workers.start()
+    submitted = client.post(
+        "/api/v1/jobs",
+        json={"kind": "region", "subject_id": subject["id"], "strategy": "adaptive", "adaptive": SMALL_ADAPTIVE},
+        headers={"Idempotency-Key": "J-1-visit"},
+    ).json()
+    job_id = submitted["id"]
+    assert submitted["status"] == "queued"
+
+    # Let the first worker get into the simulation, then kill it (no clean-up, as in a crash).
+    running = wait_for(client, job_id, lambda j: j["status"] == "running" and "simulating" in (j["message"] or ""), 90)
+    assert running["attempts"] == 1
+    job_children = children_of(first.pid)
+    assert job_children, "the worker runs its job in a child process"
+    first.kill()
+    first.wait()
+    deadline = time.monotonic() + 15
+    while any(alive(pid) for pid in job_children) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not any(alive(pid) for pid in job_children), "the job process outlived its worker"
+
+    # Another worker picks it up once the lease has expired, and finishes it.
+    workers.start()
+    seen: list = []
+    done = wait_for(client, job_id, lambda j: j["status"] in ("succeeded", "failed", "cancelled"), 240, seen)
+    assert done["status"] == "succeeded", done["error"]
+    assert done["attempts"] == 2 and done["progress"] == 1.0  # re-queued by the reaper, run again
+    progress = [s[1] for s in seen if s[0] == "running" and s[2] == 2]
+    assert progress == sorted(progress) and any(s[3] for s in seen)
+
+    # The stored region, its provenance, and margins against it.
+    assert done["links"]["region"] == f"/api/v1/regions/{done['result']['region_id']}"
+    region = client.get(done["links"]["region"]).json()
+    assert region["subject_id"] == subject["id"] and region["profile_version"] == 1
+    assert region["strategy"] == "adaptive" and region["figures"]["trials"] == 16
+    assert region["provenance"]["profile"]["strength"] == 0.9
+    assert region["br_area"] > 0
+    listed = client.get(f"/api/v1/subjects/{subject['id']}/regions").json()
+    assert [r["id"] for r in listed["items"]] == [region["id"]]
+    trials_csv = client.get(f"/api/v1/regions/{region['id']}/trials.csv").text
+    assert trials_csv.startswith("trial,") and len(trials_csv.strip().splitlines()) == 17
+
+    centre = region["figures"]["centre_com"]
+    states = [centre, [0.5, 2.0], [centre[0] + 0.01, centre[1] - 0.02]]
+    margins = client.post(f"{done['links']['region']}/margins", json={"states": states}).json()
+    assert margins["states"]["recoverable"][:2] == [True, False]
+    expected = state_margins(
+        RegionMargin.build(from_geojson(region["polygons"]["br"]), region["figures"]["omega_per_s"]),
+        np.asarray(states),
+    )
+    assert margins["states"]["margin_m"] == pytest.approx(expected["margin_m"].tolist()), (margins, region)
+    again = client.post(
+        "/api/v1/jobs", json={"kind": "region", "subject_id": subject["id"]}, headers={"Idempotency-Key": "J-1-visit"}
+    ).json()
+    assert again["id"] == job_id and again["status"] == "succeeded"
+
+
+def test_cancel_a_running_job(service):
+    client, workers = service
+    if not any(p.poll() is None for p in workers.processes):
+        workers.start()
+    job = client.post("/api/v1/jobs", json={"kind": "evaluate", "controller": "method1", "trials": 6}).json()
+    wait_for(client, job["id"], lambda j: j["status"] == "running" and "evaluating" in (j["message"] or ""), 120)
+    requested = client.post(f"/api/v1/jobs/{job['id']}/cancel").json()
+    assert requested["cancel_requested"] is True
+    cancelled = wait_for(client, job["id"], lambda j: j["status"] != "running", 30)
+    assert cancelled["status"] == "cancelled" and cancelled["result"] is None
+
+    # The worker survives and takes the next job.
+    quick = client.post("/api/v1/jobs", json={"kind": "evaluate", "controller": "baseline", "trials": 1}).json()
+    finished = wait_for(client, quick["id"], lambda j: j["status"] not in ("queued", "running"), 120)
+    assert finished["status"] == "succeeded", finished["error"]
+    assert finished["result"]["evaluation"]["trials"] == 1

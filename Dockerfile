@@ -10,7 +10,8 @@ COPY app app
 COPY models models
 COPY migrations migrations
 COPY trained trained
-RUN pip install --no-cache-dir .
+# Editable, so that the engine finds models/ and trained/ beside its sources.
+RUN pip install --no-cache-dir -e .
 VOLUME /var/lib/balance
 EXPOSE 8000
 ENTRYPOINT ["balance"]

@@ -161,8 +161,17 @@ def rest_exit_agreement(controller: str, trials: int = 200, seed: int = 1) -> di
     }
 
 
-def bench_region(controller: str = "trained/method1", trials: int = 1000, seed: int = 0) -> dict:
-    """Dense and adaptive region timings on both cores, against raw mujoco.rollout on two threads."""
+def bench_region(
+    controller: str = "trained/method1", trials: int = 1000, seed: int = 0, adaptive_from: str | None = None
+) -> dict:
+    """Dense and adaptive region timings on both cores, against raw mujoco.rollout on two threads.
+
+    adaptive_from: an adaptive region.json already computed on this machine; its wall time and region are
+    used instead of running the search again.
+    """
+    import json
+    from pathlib import Path
+
     from engine.region.run import compute_region
 
     start = time.perf_counter()
@@ -170,9 +179,13 @@ def bench_region(controller: str = "trained/method1", trials: int = 1000, seed: 
     dense_s = time.perf_counter() - start
     physics_steps = float(np.sum(dense["trials"].end_time)) * 600.0
     raw_two = max(raw_rollout_throughput(batch=64, threads=2, seed=s) for s in range(2))
-    start = time.perf_counter()
-    adaptive = compute_region(controller, 0, seed, strategy="adaptive")
-    adaptive_s = time.perf_counter() - start
+    if adaptive_from:
+        adaptive = {"json": json.loads(Path(adaptive_from).read_text())}
+        adaptive_s = adaptive["json"]["figures"]["wall_time_s"]
+    else:
+        start = time.perf_counter()
+        adaptive = compute_region(controller, 0, seed, strategy="adaptive")
+        adaptive_s = time.perf_counter() - start
     dense_rate = physics_steps / dense_s
     return {
         "controller": controller,
@@ -186,8 +199,22 @@ def bench_region(controller: str = "trained/method1", trials: int = 1000, seed: 
         "adaptive_wall_s": round(adaptive_s, 1),
         "adaptive_simulations": adaptive["json"]["figures"]["trials"],
         "margins": bench_margins(dense["json"]),
-        "rest_exit_agreement": rest_exit_agreement(controller),
+        "rest_exit_agreement": rest_exit_agreement(controller, trials=100),
+        "adaptive_vs_reference": _against_reference(controller, adaptive["json"]),
     }
+
+
+def _against_reference(controller: str, adaptive_json: dict) -> dict | None:
+    """IoU of the adaptive region with the controller's shipped dense reference region, if there is one."""
+    import json
+    from pathlib import Path
+
+    from engine.region.run import compare_adaptive_with_dense
+
+    reference = Path(controller) / "reference" / "region.json"
+    if not reference.is_file():
+        return None
+    return compare_adaptive_with_dense(json.loads(reference.read_text()), adaptive_json)
 
 
 def moving_knee_xml() -> str:
@@ -203,8 +230,10 @@ def moving_knee_xml() -> str:
     equality = ""
     for side in ("r", "l"):
         hinge = f'<joint name="knee_angle_{side}" type="hinge" axis="0 -1 0" range="-2.0944 0.174533" />'
-        slides = (f'<joint name="knee_tx_{side}" type="slide" axis="1 0 0" limited="false" />'
-                  f'<joint name="knee_ty_{side}" type="slide" axis="0 0 1" limited="false" />')
+        slides = (
+            f'<joint name="knee_tx_{side}" type="slide" axis="1 0 0" limited="false" />'
+            f'<joint name="knee_ty_{side}" type="slide" axis="0 0 1" limited="false" />'
+        )
         xml = xml.replace(hinge, slides + hinge)
         for name in ("tx", "ty"):
             spline = tables.splines[f"knee_{name}"]

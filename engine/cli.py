@@ -157,7 +157,14 @@ def cmd_report(args: argparse.Namespace) -> int:
 def cmd_bench_region(args: argparse.Namespace) -> int:
     from engine.bench import bench_region
 
-    _print(bench_region(args.controller, args.trials, args.seed), args.json)
+    _print(bench_region(args.controller, args.trials, args.seed, args.adaptive_from), args.json)
+    return 0
+
+
+def cmd_bench_knee(args: argparse.Namespace) -> int:
+    from engine.bench import bench_knee
+
+    _print(bench_knee(), args.json)
     return 0
 
 
@@ -293,8 +300,12 @@ def command_line() -> CommandLine:
     br.add_argument("--controller", default="trained/method1")
     br.add_argument("--trials", type=int_range(50, 10**5, "--trials"), default=1000)
     br.add_argument("--seed", type=int, default=0)
+    br.add_argument("--adaptive-from", help="an adaptive region.json from this machine, instead of a new search")
     br.add_argument("--json", action="store_true")
     br.set_defaults(fn=cmd_bench_region)
+    bk = bench.add_parser("knee", help="hinge knee against OpenSim's moving knee axis, physics steps/s")
+    bk.add_argument("--json", action="store_true")
+    bk.set_defaults(fn=cmd_bench_knee)
     return CommandLine(p, sub, bench)
 
 

@@ -28,7 +28,7 @@ WORKER_ENV = {
     "BALANCE_MAX_ATTEMPTS": "3",
     "OMP_NUM_THREADS": "1",
 }
-SMALL_ADAPTIVE = {"rays": 8, "rounds": 2, "extra_rays": 0}  # 16 trials
+SMALL_ADAPTIVE = {"rays": 8, "rounds": 2, "extra_rays": 0}  # 17 trials: the centre, then 8 rays x 2 rounds
 
 
 class Workers:
@@ -146,13 +146,13 @@ def test_region_job_survives_a_killed_worker_and_its_region_serves_margins(servi
     assert done["links"]["region"] == f"/api/v1/regions/{done['result']['region_id']}"
     region = client.get(done["links"]["region"]).json()
     assert region["subject_id"] == subject["id"] and region["profile_version"] == 1
-    assert region["strategy"] == "adaptive" and region["figures"]["trials"] == 16
+    assert region["strategy"] == "adaptive" and region["figures"]["trials"] == 17
     assert region["provenance"]["profile"]["strength"] == 0.9
     assert region["br_area"] > 0
     listed = client.get(f"/api/v1/subjects/{subject['id']}/regions").json()
     assert [r["id"] for r in listed["items"]] == [region["id"]]
     trials_csv = client.get(f"/api/v1/regions/{region['id']}/trials.csv").text
-    assert trials_csv.startswith("trial,") and len(trials_csv.strip().splitlines()) == 17
+    assert trials_csv.startswith("trial,") and len(trials_csv.strip().splitlines()) == 18
 
     centre = region["figures"]["centre_com"]
     states = [centre, [0.5, 2.0], [centre[0] + 0.01, centre[1] - 0.02]]

@@ -115,7 +115,7 @@ def test_small_adaptive_run(tmp_path):
     result = compute_region(SHIPPED, trials=0, seed=0, strategy="adaptive", adaptive=config)
     paths = write_region(tmp_path, result)
     data = json.loads(paths["json"].read_text())
-    assert data["figures"]["trials"] == 16
+    assert data["figures"]["trials"] == 1 + 16  # the rest trial that places the centre, then 8 rays x 2 rounds
     assert data["polygons"]["adaptive"]["type"] == "Polygon"
     assert data["figures"]["adaptive_area"] > 0
 

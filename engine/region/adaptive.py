@@ -1,11 +1,11 @@
 """Adaptive boundary search: bisection along rays in the normalised COM plane (x, v / omega).
 
-From the upright state (x_c, 0) rays go out in R directions; along each, bisection between a recovered
-radius and a failing one finds the boundary to r_max / 2^rounds. All rays' midpoints of one round run as
-one batch on both cores. Then rays are added between neighbours whose boundary points lie far apart
-(where the boundary bends or the region is thin) and bisected the same way. The region is the polygon
-through the boundary points in angle order: this assumes it is star-shaped about the upright state,
-which the dense regions of the paper and of this project are.
+From the upright state (x_c, 0), where the controller comes to rest from the target posture, rays go
+out in R directions. Along each, bisection between a recovered radius and a failing one finds the
+boundary to r_max / 2^rounds. All rays' midpoints of one round run as one batch on both cores. Then
+rays are added between neighbours whose boundary points lie far apart (where the boundary bends or the
+region is thin) and bisected the same way. The region is the polygon through the boundary points in
+angle order: this assumes it is star-shaped about the upright state.
 
 Initial COM states are reached through Algorithm 1: COM x is a monotonic function of the ankle angle and
 COM velocity is linear in the ankle velocity, so a state (x, v) maps to one (angle, velocity) pair,
@@ -69,7 +69,8 @@ class AdaptiveConfig:
     extra_rays: int = 8
     """At most this many rays added where neighbouring boundary points are far apart."""
     centre_angle: float = 0.09745
-    """Ankle angle (rad) of the upright state the rays start from (the target posture)."""
+    """Ankle angle (rad) of the first trial, from the target posture at rest: the rays start from the COM
+    position that trial comes to rest at (the controller's own upright equilibrium), zero velocity."""
 
 
 @dataclass(frozen=True)
@@ -88,8 +89,11 @@ def adaptive_region(
 ) -> AdaptiveResult:
     c = config or AdaptiveConfig()
     smap = state_map or StateMap.build()
-    centre = smap.com_states(np.array([[c.centre_angle, 0.0]]))[0]
-    batches: list[TrialBatch] = []
+    first = runner.run(np.array([[c.centre_angle, 0.0]]))
+    batches: list[TrialBatch] = [first]
+    if not first.success[0]:
+        raise RuntimeError("the controller does not recover from the target posture: no region to search")
+    centre = np.array([first.final_com[0, 0], 0.0])
 
     def succeeds(com: np.ndarray) -> np.ndarray:
         ankle, reachable = smap.ankle_states(com)

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import json
 
+import orjson
 from fastapi import APIRouter, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import Response
 from pydantic import ValidationError
 
 from app import margins_input
@@ -47,7 +48,7 @@ async def _parse(request: Request, max_states: int):
     if content_type in ("text/csv", "text/plain"):
         return margins_input.from_csv((await request.body()).decode("utf-8-sig", errors="replace"), max_states)
     try:
-        raw = json.loads(await request.body())
+        raw = json.loads(await request.body())  # stdlib json: reads NaN, so the validator can name the field
     except ValueError as e:
         raise validation_error("body", f"body: invalid JSON ({e})") from None
     if isinstance(raw, dict):
@@ -65,7 +66,7 @@ async def _parse(request: Request, max_states: int):
 @router.post("/{region_id}/margins", response_model=MarginsResponse, openapi_extra={"requestBody": REQUEST_BODY})
 async def region_margins(
     region_id: int, request: Request, clinic: ClinicDep, db: DbDep, settings: SettingsDep
-) -> JSONResponse:
+) -> Response:
     """JSON {"states": [[x, v], ...]} or {"trajectory": {"time", "com_x", "com_v"}}, or a CSV (upload or body).
 
     Per state: recoverable, margin_m (signed distance to the BR in the (x, v/omega) plane, + inside), xcom_m,
@@ -75,6 +76,7 @@ async def region_margins(
     def compute():
         with db.read() as session:
             region = visible_region(session, clinic.id, region_id)
-            return views.margins_body(region, states, time)
+            body = views.margins_body(region, states, time, as_arrays=True)
+            return orjson.dumps(body, option=orjson.OPT_SERIALIZE_NUMPY)
 
-    return JSONResponse(await run_in_threadpool(compute))
+    return Response(await run_in_threadpool(compute), media_type="application/json")

@@ -4,53 +4,19 @@ from __future__ import annotations
 
 import numpy as np
 import plotly.graph_objects as go
-from shapely.geometry import MultiPolygon
-from shapely.geometry.base import BaseGeometry
 
 from app import regions as views
 from app.models import Region
-from engine.region.margins import HEEL_M, TOE_M
+from engine.region.figure import outline, reference_lines
 
 PLOT_X_RANGE = (-0.25, 0.35)
 HOVER = "x = %{x:.4f} m<br>v = %{y:.4f} m/s<extra>%{fullData.name}</extra>"
 COLOURS = ("navy", "crimson", "darkorange", "teal", "purple", "olive", "saddlebrown", "deeppink")
 
 
-def outline(geometry: BaseGeometry | None) -> tuple[list, list]:
-    xs: list = []
-    ys: list = []
-    if geometry is None or geometry.is_empty:
-        return xs, ys
-    for poly in geometry.geoms if isinstance(geometry, MultiPolygon) else [geometry]:
-        x, y = poly.exterior.xy
-        xs += [*x, None]
-        ys += [*y, None]
-    return xs, ys
-
-
 def add_lip_and_zero_velocity(fig: go.Figure, omega: float) -> None:
-    xs = np.array(PLOT_X_RANGE)
-    for u, name in ((TOE_M, f"LIP limit v = ω({TOE_M} − x)"), (HEEL_M, f"LIP limit v = ω({HEEL_M} − x)")):
-        fig.add_trace(
-            go.Scatter(
-                x=xs,
-                y=omega * (u - xs),
-                mode="lines",
-                name=name,
-                hovertemplate=HOVER,
-                line={"dash": "dash", "color": "grey", "width": 1},
-            )
-        )
-    fig.add_trace(
-        go.Scatter(
-            x=xs,
-            y=[0.0, 0.0],
-            mode="lines",
-            name="zero velocity",
-            hovertemplate=HOVER,
-            line={"dash": "dot", "color": "black", "width": 1},
-        )
-    )
+    for line in reference_lines(omega, PLOT_X_RANGE, hovertemplate=HOVER):
+        fig.add_trace(line)
 
 
 def add_region(fig: go.Figure, region: Region, label: str, colour: str) -> None:

@@ -11,17 +11,48 @@ from shapely.geometry.base import BaseGeometry
 from engine.region.margins import HEEL_M, TOE_M
 
 
-def _outline(region: BaseGeometry) -> tuple[list, list]:
+def outline(region: BaseGeometry | None) -> tuple[list, list]:
+    """Exterior rings of a (Multi)Polygon as one x and one y list, rings separated by None (for Plotly)."""
     xs: list = []
     ys: list = []
-    polys = list(region.geoms) if isinstance(region, MultiPolygon) else [region]
-    for p in polys:
-        if p.is_empty:
-            continue
+    if region is None or region.is_empty:
+        return xs, ys
+    for p in region.geoms if isinstance(region, MultiPolygon) else [region]:
         x, y = p.exterior.xy
         xs += [*x, None]
         ys += [*y, None]
     return xs, ys
+
+
+def reference_lines(
+    omega: float, x_range: tuple[float, float], showlegend: bool = True, hovertemplate: str | None = None
+) -> list[go.Scatter]:
+    """The LIP limits v = omega (u - x) for the toe and the heel, and the zero-velocity line."""
+    xs = np.array(x_range)
+    lines = [
+        go.Scatter(
+            x=xs,
+            y=omega * (u - xs),
+            mode="lines",
+            name=f"LIP limit v = ω({u} − x)",
+            showlegend=showlegend,
+            hovertemplate=hovertemplate,
+            line={"dash": "dash", "color": "grey", "width": 1},
+        )
+        for u in (TOE_M, HEEL_M)
+    ]
+    lines.append(
+        go.Scatter(
+            x=xs,
+            y=[0.0, 0.0],
+            mode="lines",
+            name="zero velocity",
+            showlegend=showlegend,
+            hovertemplate=hovertemplate,
+            line={"dash": "dot", "color": "black", "width": 1},
+        )
+    )
+    return lines
 
 
 def region_figure(
@@ -41,33 +72,9 @@ def region_figure(
     )
     x_all = np.concatenate([initial_com[:, 0], *(t[:, 1] for t in trajectories)]) if len(initial_com) else np.zeros(1)
     lo, hi = float(np.nanmin(x_all)) - 0.05, float(np.nanmax(x_all)) + 0.05
-    xs = np.array([lo, hi])
     for col in (1, 2):
-        for u, name in ((TOE_M, "LIP limit (toe)"), (HEEL_M, "LIP limit (heel)")):
-            fig.add_trace(
-                go.Scatter(
-                    x=xs,
-                    y=omega * (u - xs),
-                    mode="lines",
-                    name=name,
-                    showlegend=col == 1,
-                    line={"dash": "dash", "color": "grey"},
-                ),
-                1,
-                col,
-            )
-        fig.add_trace(
-            go.Scatter(
-                x=xs,
-                y=[0, 0],
-                mode="lines",
-                name="zero velocity",
-                showlegend=col == 1,
-                line={"dash": "dot", "color": "black", "width": 1},
-            ),
-            1,
-            col,
-        )
+        for line in reference_lines(omega, (lo, hi), showlegend=col == 1):
+            fig.add_trace(line, 1, col)
     fig.add_trace(
         go.Scattergl(
             x=initial_com[success, 0],
@@ -90,10 +97,10 @@ def region_figure(
         1,
         1,
     )
-    px, py = _outline(pbr)
+    px, py = outline(pbr)
     fig.add_trace(go.Scatter(x=px, y=py, mode="lines", name="PBR", line={"color": "navy", "width": 2}), 1, 1)
     if adaptive is not None and not adaptive.is_empty:
-        ax, ay = _outline(adaptive)
+        ax, ay = outline(adaptive)
         fig.add_trace(
             go.Scatter(x=ax, y=ay, mode="lines", name="adaptive region", line={"color": "darkorange", "width": 2}), 1, 1
         )
@@ -111,7 +118,7 @@ def region_figure(
             1,
             2,
         )
-    bx, by = _outline(br)
+    bx, by = outline(br)
     fig.add_trace(go.Scatter(x=bx, y=by, mode="lines", name="BR", line={"color": "crimson", "width": 2}), 1, 2)
     fig.update_xaxes(title_text="COM x relative to the ankle (m)", range=[lo, hi])
     fig.update_yaxes(title_text="COM velocity (m/s)", row=1, col=1)

@@ -144,7 +144,7 @@ class Region(Base):
     polygons: Mapped[dict[str, Any]]
     figures: Mapped[dict[str, Any]]
     provenance: Mapped[dict[str, Any]]
-    trials_csv: Mapped[str | None] = mapped_column(Text)
+    trials_csv: Mapped[str | None] = mapped_column(Text, deferred=True)  # up to MBs: loaded only when read
     created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
     subject: Mapped[Subject | None] = relationship(back_populates="regions")
     profile: Mapped[Profile | None] = relationship()

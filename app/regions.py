@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 import threading
 from collections import OrderedDict
@@ -44,8 +42,9 @@ class MarginCache:
 
     @staticmethod
     def key(region: Region) -> str:
-        content = json.dumps([region.polygons.get(MARGIN_POLYGON), omega_of(region)], sort_keys=True)
-        return hashlib.sha256(content.encode()).hexdigest()
+        # Regions are never modified after they are stored, so id and creation time identify the content
+        # (and keep equal ids of different databases apart) without hashing the polygon on every request.
+        return f"{region.id}|{region.created_at.isoformat()}"
 
     def get(self, region: Region) -> RegionMargin:
         key = self.key(region)

@@ -90,7 +90,7 @@ def successful_trials(
             break
     batch = TrialBatch.concatenate(parts)
     ok = np.flatnonzero(batch.success)[:wanted]
-    return _select(batch, ok), run
+    return _select(batch, ok), run, successes
 
 
 def _select(batch: TrialBatch, idx: np.ndarray) -> TrialBatch:
@@ -206,20 +206,21 @@ def paper_report(
     result: dict = {"controller": controller, "seed": seed}
     figures: list[go.Figure] = []
     with TrialRunner(controller, workers) as runner:
-        posture, run = successful_trials(
+        posture, run, _ = successful_trials(
             runner, InitialStateDistribution(0.09745, 0.1, -_omega(), 0.1), successes, seed, full_history=False
         )
         result["table_2"] = {"trials_run": run, **summarise(posture)["final_posture"]}
         result["leans"] = {}
         for name, deg in LEANS.items():
             dist = InitialStateDistribution(np.radians(deg), np.radians(0.1), 0.0, 0.0)
-            trials, run = successful_trials(runner, dist, successes, seed + 1, full_history=True)
+            trials, run, recovered = successful_trials(runner, dist, successes, seed + 1, full_history=True)
             settle = np.array([settle_time(t[:, 0], t[:, 2]) for t in trials.trajectories or []])
             result["leans"][name] = {
                 "mean_ankle_deg": deg,
                 "trials_run": run,
-                "successes": len(trials.reason),
-                "success_rate": len(trials.reason) / run,
+                "successes": recovered,
+                "success_rate": recovered / run,
+                "trials_shown": len(trials.reason),
                 "settle_time_s": {
                     "mean": float(np.nanmean(settle)) if np.isfinite(settle).any() else None,
                     "settled": int(np.isfinite(settle).sum()),

@@ -349,18 +349,22 @@ def test_restart_keeps_queued_jobs_and_regions(service, tmp_path):
         assert restarted.get(f"/api/v1/regions/{region_id}", headers=h).status_code == 200
 
 
-def test_margin_cache_keys_on_region_content_not_id():
+def test_margin_cache_keys_on_region_id_and_creation_time():
+    from datetime import datetime
+
     from service_fixtures import square_geojson
 
     from app.models import Region
     from app.regions import MarginCache
 
     def region(x1: float) -> Region:
+        # Regions are written once; the same id in two databases has another creation time.
         square = square_geojson(-0.05, x1, -0.3, 0.3)
-        return Region(id=1, polygons={"br": square}, figures={"omega_per_s": OMEGA})
+        created = datetime(2026, 12, 13, 1, 0, int(x1 * 100))
+        return Region(id=1, polygons={"br": square}, figures={"omega_per_s": OMEGA}, created_at=created)
 
     cache = MarginCache()
-    small, large = cache.get(region(0.10)), cache.get(region(0.30))  # same id, as in two databases
+    small, large = cache.get(region(0.10)), cache.get(region(0.30))
     assert small is not large
     assert small.signed_distance([[0.2, 0.0]])[0] < 0 < large.signed_distance([[0.2, 0.0]])[0]
     assert cache.get(region(0.10)) is small

@@ -3,9 +3,10 @@
 States are (N, 2) arrays of COM x relative to the ankle (m) and COM velocity (m/s). Distances to the
 region are taken in the normalised plane (x, v / omega), in metres, positive inside.
 
-Speed: the signed distance is read from a precomputed signed-distance grid (bilinear), which is exact
-to within the grid's cell diagonal; states within two cells of the boundary, or off the grid, are
-computed exactly with shapely, so that inside/outside is always exact.
+Speed: the signed distance is read from a precomputed signed-distance grid (1 mm cells over the region's
+box plus 0.25 m, bilinear), which is exact to within the cell diagonal (1.4 mm); states within two
+cells of the boundary, or off the grid, are computed exactly with shapely, so that inside/outside is
+always exact.
 """
 
 from __future__ import annotations
@@ -60,7 +61,7 @@ class RegionMargin:
     grid: np.ndarray  # (nx, ny) signed distance at the grid nodes
 
     @classmethod
-    def build(cls, region: BaseGeometry, omega: float, cell: float = 5e-4, pad: float = 0.05) -> RegionMargin:
+    def build(cls, region: BaseGeometry, omega: float, cell: float = 1e-3, pad: float = 0.25) -> RegionMargin:
         """region in the (x, v) plane; grid over its normalised bounding box plus `pad` metres."""
         normalised = scale_velocity(region, omega)
         shapely.prepare(normalised)

@@ -15,6 +15,7 @@ import numpy as np
 from engine.balance_env import SUCCESS_REASONS
 from engine.controller import Controller, load_controller, make_env
 from engine.muscles import MuscleParameters
+from engine.processes import die_with_parent, single_thread_torch
 
 SETTLE_SPEED = 0.01  # m/s: a trial has settled once its COM speed stays below this for good
 
@@ -150,9 +151,8 @@ _WORKER: dict = {}
 
 
 def _init_worker(spec: str, muscles: MuscleParameters | None) -> None:
-    import torch
-
-    torch.set_num_threads(1)
+    die_with_parent()
+    single_thread_torch()
     _WORKER["controller"] = load_controller(spec)
     _WORKER["muscles"] = muscles
 

@@ -20,6 +20,7 @@ from engine.controller import action_to_targets
 from engine.coordination import ExactCoordinator, MuscleCoordinationNet, NetworkCoordinator
 from engine.muscles import MuscleParameters
 from engine.ppo import ActorCritic, PPOConfig, RunningNorm
+from engine.processes import die_with_parent, single_thread_torch
 
 SUCCESS = TERMINATION_REASONS.index("time_limit")
 
@@ -111,7 +112,8 @@ class RolloutWorker:
 
 
 def _worker_main(conn: Connection, args: tuple) -> None:
-    torch.set_num_threads(1)
+    die_with_parent()
+    single_thread_torch()
     worker = RolloutWorker(*args)
     while True:
         request = conn.recv()

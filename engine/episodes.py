@@ -79,7 +79,10 @@ def run_trials(
     rest_exit_s: float | None = None,
     full_history: bool = False,
 ) -> TrialBatch:
-    """Run one episode per row of initial_ankle (K, 2) with the controller, n_envs at a time.
+    """Run one episode per row of initial_ankle (K, 2) with the controller on one batched environment.
+
+    The batch stays full: an environment whose trial ends starts the next waiting trial at once, so the
+    per-step cost of the batch is not spent on a few long trials at the end of each group.
 
     rest_exit_s: when set, a trial whose COM speed stays under SETTLE_SPEED for this long ends early as
     `settled`, counted as a success: the controller is a time-invariant feedback law and the COM has come
@@ -87,59 +90,73 @@ def run_trials(
     `balance bench region` and reported in the README. None runs every trial to the end.
     """
     initial_ankle = np.asarray(initial_ankle, dtype=float).reshape(-1, 2)
-    parts = []
-    for start in range(0, len(initial_ankle), n_envs):
-        chunk = initial_ankle[start : start + n_envs]
-        parts.append(_run_chunk(controller, chunk, muscles, keep_trajectories, seed + start, rest_exit_s, full_history))
-    return TrialBatch.concatenate(parts)
-
-
-def _run_chunk(
-    controller: Controller,
-    initial_ankle: np.ndarray,
-    muscles: MuscleParameters | None,
-    keep_trajectories: bool,
-    seed: int,
-    rest_exit_s: float | None,
-    full_history: bool = False,
-) -> TrialBatch:
-    k = len(initial_ankle)
+    K = len(initial_ankle)
+    n = max(1, min(n_envs, K))
+    env = make_env(controller, n, seed=seed, muscles=muscles)
     rest_steps = None if rest_exit_s is None else max(1, round(rest_exit_s * controller.env_config.control_hz))
-    at_rest = np.zeros(k, dtype=int)
-    env = make_env(controller, k, seed=seed, muscles=muscles)
-    obs = env.reset(initial_ankle=initial_ankle)
-    com0 = env.com_state()
+    trial_of = np.full(n, -1)  # the trial each environment runs; -1: idle
+    at_rest = np.zeros(n, dtype=int)
+    rows: list[list[np.ndarray]] = [[] for _ in range(K)]
+    initial_com = np.zeros((K, 2))
+    final_joints = np.zeros((K, 7))
+    final_com = np.zeros((K, 2))
+    reason = np.zeros(K, dtype=int)
+    end_time = np.zeros(K)
+    waiting = iter(range(K))
 
     def row(time: np.ndarray, com: np.ndarray) -> np.ndarray:
         if full_history:
             return np.column_stack([time, com, env.joint_angles(), env.activation])
         return np.column_stack([time, com])
 
-    rows = [row(np.zeros(k), com0)]
-    final_joints = env.joint_angles()
-    final_com = com0.copy()
-    while env.alive.any():
-        live = env.alive.copy()
+    def start(slots: np.ndarray) -> np.ndarray:
+        trials = [t for _, t in zip(slots, waiting, strict=False)]
+        slots = slots[: len(trials)]
+        trial_of[slots] = trials
+        if not trials:
+            return env.observation()
+        mask = np.zeros(n, dtype=bool)
+        mask[slots] = True
+        obs = env.reset(mask, initial_ankle=initial_ankle[trials])
+        com = env.com_state()
+        first = row(np.zeros(n), com)
+        for slot, trial in zip(slots, trials, strict=True):
+            initial_com[trial] = final_com[trial] = com[slot]
+            final_joints[trial] = env.joint_angles()[slot]
+            rows[trial].append(first[slot])
+        at_rest[slots] = 0
+        return obs
+
+    obs = start(np.arange(n))
+    while (trial_of >= 0).any():
+        running = trial_of >= 0
         obs, _, _, _, info = env.step(controller.targets(obs))
         com = env.com_state()
-        rows.append(row(info["time"], com))
-        final_joints[live] = env.joint_angles()[live]
-        final_com[live] = com[live]
-        rows[-1][~live] = np.nan
+        current = row(info["time"], com)
+        joints = env.joint_angles()
+        for slot in np.flatnonzero(running):
+            trial = trial_of[slot]
+            rows[trial].append(current[slot])
+            final_joints[trial], final_com[trial] = joints[slot], com[slot]
         if rest_steps is not None:
-            resting = np.abs(com[:, 1]) < SETTLE_SPEED
-            at_rest = np.where(resting & env.alive, at_rest + 1, 0)
-            done = np.flatnonzero(env.alive & (at_rest >= rest_steps))
+            at_rest = np.where((np.abs(com[:, 1]) < SETTLE_SPEED) & env.alive & running, at_rest + 1, 0)
+            done = np.flatnonzero(env.alive & running & (at_rest >= rest_steps))
             if done.size:
                 env.end(done, "settled")
-    series = np.stack(rows, axis=1)  # (k, T, 3), NaN after the end
-    trajectories = [s[~np.isnan(s[:, 0])] for s in series]
+        ended = np.flatnonzero(running & ~env.alive)
+        for slot in ended:
+            trial = trial_of[slot]
+            reason[trial], end_time[trial] = env.reason[slot], env.end_time[slot]
+        trial_of[ended] = -1
+        if ended.size:
+            obs = start(ended)
+    trajectories = [np.array(r) for r in rows]
     settle = np.array([settle_time(t[:, 0], t[:, 2]) for t in trajectories])
     return TrialBatch(
         initial_ankle=initial_ankle.copy(),
-        initial_com=com0,
-        reason=env.reason.copy(),
-        end_time=env.end_time.copy(),
+        initial_com=initial_com,
+        reason=reason,
+        end_time=end_time,
         final_joints=final_joints,
         final_com=final_com,
         settle_time=settle,
@@ -211,11 +228,12 @@ class TrialRunner:
             return run_trials(
                 controller, initial_ankle, self.n_envs, self.muscles, keep_trajectories, seed, self.rest_exit_s
             )
-        # Chunks no larger than n_envs and at least one per worker, so both cores stay busy.
-        size = max(1, min(self.n_envs, -(-len(initial_ankle) // self.workers)))
+        # Chunks of up to 4 batches (the batch refills within a chunk), at least one per worker.
+        size = max(1, min(4 * self.n_envs, -(-len(initial_ankle) // self.workers)))
         chunks = [initial_ankle[i : i + size] for i in range(0, len(initial_ankle), size)]
         jobs = [
-            (c, size, keep_trajectories, seed + i * size, self.rest_exit_s, full_history) for i, c in enumerate(chunks)
+            (c, self.n_envs, keep_trajectories, seed + i * size, self.rest_exit_s, full_history)
+            for i, c in enumerate(chunks)
         ]
         parts = []
         done = 0

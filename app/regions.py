@@ -38,6 +38,7 @@ class MarginCache:
     def __init__(self, size: int = MARGIN_CACHE_SIZE):
         self.size = size
         self._items: OrderedDict[str, RegionMargin] = OrderedDict()
+        self._building: dict[str, threading.Lock] = {}
         self._lock = threading.Lock()
 
     @staticmethod
@@ -52,11 +53,19 @@ class MarginCache:
             if key in self._items:
                 self._items.move_to_end(key)
                 return self._items[key]
-        built = RegionMargin.build(polygon(region, MARGIN_POLYGON), omega_of(region))
-        with self._lock:
-            self._items[key] = built
-            while len(self._items) > self.size:
-                self._items.popitem(last=False)
+            building = self._building.setdefault(key, threading.Lock())
+        # One build per region: concurrent first requests wait for it instead of each building its own
+        # (seconds of CPU each), while requests for other, cached regions go on.
+        with building:
+            with self._lock:
+                if key in self._items:
+                    return self._items[key]
+            built = RegionMargin.build(polygon(region, MARGIN_POLYGON), omega_of(region))
+            with self._lock:
+                self._items[key] = built
+                self._building.pop(key, None)
+                while len(self._items) > self.size:
+                    self._items.popitem(last=False)
         return built
 
 

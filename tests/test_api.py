@@ -392,3 +392,34 @@ def test_dashboard_forms_without_a_browser(service):
     assert script.status_code == 200 and len(script.text) > 1_000_000
     assert "https://cdn" not in page
     client.cookies.clear()
+
+
+def test_margin_cache_builds_a_region_once_under_concurrent_first_requests(monkeypatch):
+    import threading
+    import time
+    from datetime import datetime
+
+    from service_fixtures import square_geojson
+
+    from app import regions
+    from app.models import Region
+
+    builds = []
+    real_build = regions.RegionMargin.build
+
+    def counting_build(*args, **kwargs):  # the real build, counted and slowed to a real region's seconds
+        builds.append(1)
+        time.sleep(0.3)
+        return real_build(*args, **kwargs)
+
+    monkeypatch.setattr(regions.RegionMargin, "build", counting_build)
+    square = square_geojson(-0.05, 0.1, -0.3, 0.3)
+    region = Region(id=7, polygons={"br": square}, figures={"omega_per_s": OMEGA}, created_at=datetime(2026, 1, 1))
+    cache = regions.MarginCache()
+    results = []
+    threads = [threading.Thread(target=lambda: results.append(cache.get(region))) for _ in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(builds) == 1 and len(results) == 8 and all(r is results[0] for r in results)

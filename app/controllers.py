@@ -2,22 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.models import Controller
-from engine.controller import BASELINE, CONTROLLER_FILE, controller_hash
-
-
-def read_metadata_or_empty(directory: Path) -> dict:
-    path = directory / "metadata.json"
-    try:
-        return json.loads(path.read_text()) if path.is_file() else {}
-    except (OSError, ValueError):
-        return {}
+from engine.controller import BASELINE, CONTROLLER_FILE, controller_hash, read_metadata
 
 
 def upsert_controller(session: Session, directory: Path, shipped: bool) -> Controller:
@@ -28,7 +19,7 @@ def upsert_controller(session: Session, directory: Path, shipped: bool) -> Contr
     if row is None:
         row = Controller(name=name, path=str(directory.resolve()), sha256=sha, shipped=shipped)
         session.add(row)
-    row.path, row.sha256, row.metadata_json = str(directory.resolve()), sha, read_metadata_or_empty(directory)
+    row.path, row.sha256, row.metadata_json = str(directory.resolve()), sha, read_metadata(directory)
     session.flush()
     return row
 

@@ -19,7 +19,7 @@ import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
 from engine.episodes import TrialBatch, TrialRunner, settle_time
-from engine.evaluate import sample_initial_states, summarise
+from engine.evaluate import sample_initial_states, summarise, test_distribution
 from engine.model.compiled import MUSCLE_NAMES, SIDES
 from engine.rsi import InitialStateDistribution
 
@@ -206,9 +206,7 @@ def paper_report(
     result: dict = {"controller": controller, "seed": seed}
     figures: list[go.Figure] = []
     with TrialRunner(controller, workers) as runner:
-        posture, run, _ = successful_trials(
-            runner, InitialStateDistribution(0.09745, 0.1, -_omega(), 0.1), successes, seed, full_history=False
-        )
+        posture, run, _ = successful_trials(runner, test_distribution(), successes, seed, full_history=False)
         result["table_2"] = {"trials_run": run, **summarise(posture)["final_posture"]}
         result["leans"] = {}
         for name, deg in LEANS.items():
@@ -245,12 +243,6 @@ def paper_report(
     (out / "report.json").write_text(json.dumps(result, indent=2))
     (out / "report.html").write_text(_page(result, figures))
     return result
-
-
-def _omega() -> float:
-    from engine.train import upright_omega
-
-    return upright_omega()
 
 
 def _fmt(mean: float | None, sd: float | None, digits: int = 3) -> str:

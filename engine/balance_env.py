@@ -14,6 +14,7 @@ velocities. The model is planar, so y carries nothing.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cache
 
 import mujoco
 import numpy as np
@@ -30,6 +31,28 @@ TERMINATION_REASONS = ("none", "fall", "slide", "lift", "nonfinite", "time_limit
 to rest (see engine.episodes); training and the 10-s success criterion use `time_limit`."""
 SUCCESS_REASONS = (TERMINATION_REASONS.index("time_limit"), TERMINATION_REASONS.index("settled"))
 TARGET_ANKLE = np.radians(5.56)
+GRAVITY = 9.80665
+
+
+@cache
+def upright_com_height() -> float:
+    """COM height (m) of the model at its upright keyframe."""
+    m = load_model("planar")
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("upright").id)
+    mujoco.mj_forward(m, d)
+    return float(d.subtree_com[m.body("pelvis").id][2])
+
+
+def upright_omega() -> float:
+    """omega = sqrt(g / COM height) of the upright model (1/s): the LIP's natural frequency."""
+    return float(np.sqrt(GRAVITY / upright_com_height()))
+
+
+@cache
+def physics_hz() -> float:
+    """Physics steps per second of the committed model."""
+    return 1.0 / float(load_model("planar").opt.timestep)
 
 
 @dataclass(frozen=True)
@@ -80,7 +103,7 @@ class BatchedBalanceEnv:
         self.substeps = round(1.0 / (self.config.control_hz * self.dt))
         self.max_control_steps = round(self.config.episode_seconds * self.config.control_hz)
         self.rng = np.random.default_rng(seed)
-        self.omega = float(np.sqrt(9.80665 / self.upright_com_height()))
+        self.omega = upright_omega()
 
         nv, nt = self.model.nv, self.model.ntendon
         self._scatter = tendon_jacobian_scatter(self.model)
@@ -115,12 +138,6 @@ class BatchedBalanceEnv:
         environments (float32): the MCN's training tuples, as MASS logs them."""
 
     # ----------------------------------------------------------------------------------- set-up
-    def upright_com_height(self) -> float:
-        d = mujoco.MjData(self.model)
-        mujoco.mj_resetDataKeyframe(self.model, d, self.model.key("upright").id)
-        mujoco.mj_forward(self.model, d)
-        return float(d.subtree_com[self.model.body("pelvis").id][2])
-
     @property
     def action_dim(self) -> int:
         return 3 if self.config.symmetric_action else 6

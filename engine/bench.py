@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from engine.balance_env import physics_hz
 from engine.model.compiled import load_model
 
 
@@ -109,7 +110,7 @@ def bench_train(iterations: int = 5, envs_per_worker: int = 16) -> dict:
         with tempfile.TemporaryDirectory() as tmp:
             trainer = Trainer(Path(tmp), config, log=lambda *_: None)
             state = trainer.run()
-        substeps = round(600 / trainer.base_env_config.control_hz)
+        substeps = round(physics_hz() / trainer.base_env_config.control_hz)
         per_s = state.transitions / state.wall_s
         result[label] = {
             "policy_transitions_per_s": round(per_s),
@@ -177,7 +178,7 @@ def bench_region(
     start = time.perf_counter()
     dense = compute_region(controller, trials, seed)
     dense_s = time.perf_counter() - start
-    physics_steps = float(np.sum(dense["trials"].end_time)) * 600.0
+    physics_steps = float(np.sum(dense["trials"].end_time)) * physics_hz()
     raw_two = max(raw_rollout_throughput(batch=64, threads=2, seed=s) for s in range(2))
     if adaptive_from:
         adaptive = {"json": json.loads(Path(adaptive_from).read_text())}

@@ -82,10 +82,6 @@ def action_to_targets(action: np.ndarray, env_config: EnvConfig, ppo_config: PPO
     return posture + ppo_config.action_scale * action
 
 
-def config_to_dict(config: Any) -> dict:
-    return asdict(config)
-
-
 def env_config_from_dict(d: dict) -> EnvConfig:
     d = dict(d)
     d["initial_state"] = InitialStateDistribution(**d["initial_state"])
@@ -118,8 +114,8 @@ def save_controller(
     tmp = path.with_suffix(".tmp")
     torch.save(
         {
-            "env_config": config_to_dict(env_config),
-            "ppo_config": config_to_dict(ppo_config),
+            "env_config": asdict(env_config),
+            "ppo_config": asdict(ppo_config),
             "policy": policy.state_dict(),
             "norm": norm.state_dict(),
             "mcn": mcn.state_dict(),
@@ -165,10 +161,13 @@ def controller_hash(spec: str | Path) -> str:
     return hashlib.sha256((Path(spec) / CONTROLLER_FILE).read_bytes()).hexdigest()
 
 
-def read_metadata(spec: str | Path) -> dict:
-    if str(spec) == BASELINE:
-        return {"name": BASELINE, "description": "target posture held by stable PD, Eq. 7 solved exactly"}
-    return json.loads((Path(spec) / "metadata.json").read_text())
+def read_metadata(directory: str | Path) -> dict:
+    """A controller directory's metadata.json, or {} when it has none or it cannot be read."""
+    path = Path(directory) / "metadata.json"
+    try:
+        return json.loads(path.read_text()) if path.is_file() else {}
+    except (OSError, ValueError):
+        return {}
 
 
 def make_env(controller: Controller, n_envs: int, seed: int | None = None, muscles=None) -> BatchedBalanceEnv:

@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from engine.balance_env import TERMINATION_REASONS, BatchedBalanceEnv, EnvConfig
-from engine.controller import config_to_dict, dataclass_from_dict, env_config_from_dict, save_controller
+from engine.balance_env import TERMINATION_REASONS, EnvConfig, physics_hz, upright_omega
+from engine.controller import dataclass_from_dict, env_config_from_dict, save_controller
 from engine.coordination import MuscleCoordinationNet
 from engine.mcn_training import CoordinationBuffer, tracking_error, train_mcn
 from engine.ppo import ActorCritic, PPOConfig, RunningNorm, gae_advantages, ppo_update
@@ -32,11 +32,6 @@ CHECKPOINT_FILE = "checkpoint.pt"
 CURVE_FILE = "curve.csv"
 STOP_FILE = "STOP"
 CHECKPOINT_TUPLES = 20_000  # MCN tuples kept in a checkpoint (the buffer refills within a few iterations)
-
-
-def upright_omega() -> float:
-    """omega = sqrt(g / COM height) of the upright model (1/s)."""
-    return BatchedBalanceEnv(1).omega
 
 
 def method_distribution(
@@ -171,7 +166,7 @@ class Trainer:
         payload = {
             "config": asdict(self.config),
             "ppo": asdict(self.ppo),
-            "env_config": config_to_dict(self.base_env_config),
+            "env_config": asdict(self.base_env_config),
             "model": self.model.state_dict(),
             "optimiser": self.optimiser.state_dict(),
             "mcn": self.mcn.state_dict(),
@@ -412,12 +407,12 @@ class Trainer:
             "commits": s.commits,
             "iterations": s.iteration,
             "transitions": s.transitions,
-            "physics_steps": s.transitions * round(600 / self.base_env_config.control_hz),
+            "physics_steps": s.transitions * round(physics_hz() / self.base_env_config.control_hz),
             "wall_time_s": round(s.wall_s, 1),
             "best_training_success": s.best_success,
             "train_config": asdict(self.config),
             "ppo_config": asdict(self.ppo),
-            "env_config": config_to_dict(self.env_config()),
+            "env_config": asdict(self.env_config()),
             "mcn": self.mcn_report,
             **(extra or {}),
         }

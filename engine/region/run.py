@@ -13,7 +13,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from engine.balance_env import TERMINATION_REASONS
+from engine.balance_env import TERMINATION_REASONS, upright_omega
 from engine.controller import controller_hash
 from engine.episodes import TrialBatch, TrialRunner
 from engine.evaluate import sample_initial_states
@@ -23,7 +23,7 @@ from engine.region.adaptive import AdaptiveConfig, adaptive_region
 from engine.region.dense import regions_from_trials
 from engine.region.figure import region_figure
 from engine.region.geometry import alpha_shape, iou, to_geojson
-from engine.train import git_commit, upright_omega
+from engine.train import git_commit
 
 REST_EXIT_S = 2.0  # trials at rest this long end early as successes (see engine.episodes.run_trials)
 

@@ -104,6 +104,9 @@ class BatchedBalanceEnv:
         self.max_control_steps = round(self.config.episode_seconds * self.config.control_hz)
         self.rng = np.random.default_rng(seed)
         self.omega = upright_omega()
+        ranges = self.model.jnt_range[self.model.dof_jntid[self.index.actuated_dofs]]
+        ranges = ranges[:3] if self.config.symmetric_action else ranges
+        self._action_bounds = (ranges[:, 0].copy(), ranges[:, 1].copy())
 
         nv, nt = self.model.nv, self.model.ntendon
         self._scatter = tendon_jacobian_scatter(self.model)
@@ -148,8 +151,7 @@ class BatchedBalanceEnv:
 
     def action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Joint ranges (rad) of the action's joints."""
-        r = self.model.jnt_range[[self.model.dof_jntid[i] for i in self.index.actuated_dofs]]
-        return (r[:3, 0], r[:3, 1]) if self.config.symmetric_action else (r[:, 0], r[:, 1])
+        return self._action_bounds
 
     def reset(
         self,
@@ -187,11 +189,15 @@ class BatchedBalanceEnv:
     def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         """One control step for every live environment: action (N, 3 or 6) target angles (rad).
 
+        Targets outside the joint ranges are clipped to them here, so that training, evaluation and regions
+        all drive the same PD targets.
+
         Returns obs (N, 28), reward (N,), terminated (N,), truncated (N,) and info with the reward terms,
         `reason` (N,) codes into TERMINATION_REASONS and `time` (N,). Ended environments return zeros.
         """
         live = self.alive.copy()
-        action = np.asarray(action, dtype=float).reshape(self.n_envs, -1)
+        low, high = self.action_bounds()
+        action = np.clip(np.asarray(action, dtype=float).reshape(self.n_envs, -1), low, high)
         full = np.concatenate([action, action], axis=1) if self.config.symmetric_action else action
         self.target[:] = 0.0
         self.target[:, self.index.actuated_dofs] = full

@@ -79,7 +79,6 @@ class RolloutWorker:
         }
         episodes: list[tuple[float, int, int]] = []  # return, length, reason
         terms_sum: dict[str, float] = {}
-        low, high = env.action_bounds()
         for t in range(T):
             obs_n = torch.as_tensor(norm(self.obs), dtype=torch.float32)
             with torch.inference_mode():
@@ -88,7 +87,7 @@ class RolloutWorker:
             out["obs"][t], out["actions"][t] = self.obs, action
             out["log_prob"][t], out["values"][t] = log_prob.numpy(), value.numpy()
             targets = action_to_targets(action.astype(float), self.env_config, self.ppo_config)
-            obs, reward, terminated, truncated, info = env.step(np.clip(targets, low, high))
+            obs, reward, terminated, truncated, info = env.step(targets)
             with torch.inference_mode():
                 next_value = self.model.value(torch.as_tensor(norm(obs), dtype=torch.float32))[:, 0]
             ended = terminated | truncated

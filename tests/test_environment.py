@@ -155,3 +155,17 @@ def test_gymnasium_env_checker_and_seeding():
     o2, _ = env.reset(seed=7)
     s2 = env.step(a)
     assert np.array_equal(o1, o2) and np.array_equal(s1[0], s2[0]) and s1[1] == s2[1]
+
+
+def test_out_of_range_targets_are_clipped_to_the_joint_ranges():
+    """Training, evaluation and regions share the environment's clip, so they drive the same targets."""
+    envs = [BatchedBalanceEnv(1, seed=0) for _ in range(2)]
+    low, high = envs[0].action_bounds()
+    assert np.all(low < 0.0) and np.all(high > 0.0)
+    wild = np.array([[high[0] + 0.7, low[1] - 0.9, high[2] + 0.5]])
+    for env, action in zip(envs, (wild, np.clip(wild, low, high)), strict=True):
+        env.reset(initial_ankle=np.array([[0.06, 0.0]]))
+        for _ in range(3):
+            env.step(action)
+    assert envs[0].target[0, envs[0].index.actuated_dofs] == pytest.approx(np.tile(np.clip(wild[0], low, high), 2))
+    assert np.array_equal(envs[0].qpos, envs[1].qpos)

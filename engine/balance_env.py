@@ -2,9 +2,11 @@
 
 Per control step (30 Hz) the policy gives target hip, knee and ankle angles; per physics step (600 Hz)
 stable PD turns them into desired torques, the coordinator into excitations, the Hill model into muscle
-tensions, and MuJoCo integrates. The muscle, PD and coordination arithmetic is vectorised over the batch;
-MuJoCo is called per environment with mj_step2 then mj_step1, so that after every physics step the data
-hold the kinematics, Jacobians and sensors of the state just reached.
+tensions, and MuJoCo integrates. The N environments are N copies of the model in one MuJoCo world
+(engine.model.world): one mj_step2 then mj_step1 advances them all, so that after every physics step the
+data hold the kinematics, Jacobians and sensors of the state just reached, and the muscle, PD and
+coordination arithmetic reads and writes the whole batch as (N, ...) arrays. Ended environments keep
+their last read-outs; their copies idle in the world until reset.
 
 Observation (28,): x and z of the COMs of pelvis+torso, femur, tibia and foot (right, then left), relative
 to the mean initial position of the two foot COMs (x) and the ground (z), then their world-frame linear
@@ -21,6 +23,7 @@ import numpy as np
 
 from engine.coordination import Coordinator, ExactCoordinator
 from engine.model.compiled import ModelIndex, load_model, model_index, tendon_jacobian_scatter
+from engine.model.world import WorldViews, load_world, mass_matrix_gather, world_views
 from engine.muscles import MuscleParameters, MuscleState, activation_step, muscle_state
 from engine.pd import stable_pd_torques
 from engine.rewards import RewardConfig, reward_terms
@@ -94,8 +97,18 @@ class BatchedBalanceEnv:
     ):
         self.config = config or EnvConfig()
         self.model = load_model("planar")
+        """One copy's model: its sizes and indices hold for every environment."""
         self.index: ModelIndex = model_index(self.model)
-        self.datas = [mujoco.MjData(self.model) for _ in range(n_envs)]
+        self.world = load_world(n_envs)
+        self.data = mujoco.MjData(self.world)
+        self.views: WorldViews = world_views(self.model, self.world, self.data)
+        """Environment i's rows of the world's MjData (live: they move on after the environment ends)."""
+        self._scratch = mujoco.MjData(self.model)
+        gather, nonzero = mass_matrix_gather(self.model)
+        self._mass_gather = np.where(nonzero > 0, gather, self.model.nM)  # zeros read the padding column
+        self._padded_M = np.zeros((n_envs, self.model.nM + 1))
+        self._park_qpos = self.model.key("upright").qpos.copy()
+        self._foot_rows = np.array(self.index.foot_bodies) - 1  # rows of views.xpos
         self.n_envs = n_envs
         self.coordinator = coordinator or ExactCoordinator()
         self.muscles = muscles or MuscleParameters.from_tables()
@@ -109,14 +122,20 @@ class BatchedBalanceEnv:
         self._action_bounds = (ranges[:, 0].copy(), ranges[:, 1].copy())
 
         nv, nt = self.model.nv, self.model.ntendon
-        self._scatter = tendon_jacobian_scatter(self.model)
+        # Sparse ten_J entries on actuated dofs, and where each lands in the (6, 18) moment matrix.
+        scatter = tendon_jacobian_scatter(self.model)
+        tendon, dof = np.divmod(scatter, nv)
+        slot = np.full(nv, -1)
+        slot[self.index.actuated_dofs] = np.arange(self.index.actuated_dofs.size)
+        self._moment_entries = np.flatnonzero(slot[dof] >= 0)
+        self._moment_slots = slot[dof[self._moment_entries]] * nt + tendon[self._moment_entries]
         self._kp = np.zeros(nv)
         self._kv = np.zeros(nv)
         self._kp[self.index.actuated_dofs] = self.config.kp
         self._kv[self.index.actuated_dofs] = self.config.kv
         n = n_envs
         self.sensors = np.zeros((n, self.model.nsensordata))
-        self.ten_J = np.zeros((n, self._scatter.size))
+        self.ten_J = np.zeros((n, scatter.size))
         self.mass = np.zeros((n, nv, nv))
         self.bias = np.zeros((n, nv))
         self.constraint = np.zeros((n, nv))
@@ -135,6 +154,8 @@ class BatchedBalanceEnv:
         self.origin_x = np.zeros(n)
         self.initial_ankle = np.zeros((n, 2))  # angle, velocity
         self.end_time = np.zeros(n)
+        self.sim_time = np.zeros(n)
+        self.ankle = np.zeros(n)
         self.target = np.zeros((n, nv))
         self.coordination_log: list[tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
         """When a list, one random physics step of every control step appends (A, b, tau) of the live
@@ -168,11 +189,13 @@ class BatchedBalanceEnv:
             angle, velocity = self.config.initial_state.sample(self.rng, ids.size)
         else:
             angle, velocity = np.asarray(initial_ankle, dtype=float).reshape(-1, 2).T
+        v, d = self.views, self._scratch
         for k, i in enumerate(ids):
-            d = self.datas[i]
             initialise_state(self.model, d, self.index, float(angle[k]), float(velocity[k]))
-            mujoco.mj_step1(self.model, d)
-            self._read(i)
+            v.qpos[i], v.qvel[i], v.qacc_warmstart[i], v.ctrl[i] = d.qpos, d.qvel, d.qacc_warmstart, 0.0
+            v.qfrc_constraint[i] = d.qfrc_constraint  # stable PD reads it before the next mj_step2
+        mujoco.mj_step1(self.world, self.data)  # the other copies' results do not change
+        self._read(ids)
         self.initial_ankle[ids] = np.stack([angle, velocity], axis=-1)
         self.foot_start[ids] = self._foot_positions(ids)
         self.origin_x[ids] = self.foot_start[ids, :, 0].mean(axis=1)
@@ -182,6 +205,7 @@ class BatchedBalanceEnv:
         self.reason[ids] = 0
         self.control_step[ids] = 0
         self.end_time[ids] = 0.0
+        self.sim_time[ids] = 0.0
         self.coordinator.reset(mask)
         return self.observation()
 
@@ -224,68 +248,89 @@ class BatchedBalanceEnv:
         return self.observation(), reward, ended, truncated, info
 
     def _physics_step(self, ids: np.ndarray, log: bool = False) -> None:
-        m, ix = self.model, self.index
-        state, moment = self.muscle_matrices(ids)
+        rows = slice(None) if ids.size == self.n_envs else ids  # plain views in the usual all-live case
+        state, moment = self.muscle_matrices(rows)
         A = moment * state.gain[:, None, :]
         b = np.einsum("kij,kj->ki", moment, state.passive)
         tau = stable_pd_torques(
-            self.mass[ids],
-            self.bias[ids],
-            self.constraint[ids],
-            self.qpos[ids],
-            self.qvel[ids],
-            self.target[ids],
+            self.mass[rows],
+            self.bias[rows],
+            self.constraint[rows],
+            self.qpos[rows],
+            self.qvel[rows],
+            self.target[rows],
             self._kp,
             self._kv,
             self.dt,
         )
-        tau = tau[:, ix.actuated_dofs]
+        tau = tau[:, self.index.actuated_dofs]
         if log and self.coordination_log is not None:
             self.coordination_log.append((A.astype(np.float32), b.astype(np.float32), tau.astype(np.float32)))
         u = _excitations_for(self.coordinator, A, b, tau, ids, self.n_envs)
-        a = np.where(self.fresh[ids, None], u, self.activation[ids])
+        a = np.where(self.fresh[rows, None], u, self.activation[rows])
         force = state.force(a)
-        self.fresh[ids] = False
-        self.desired_torque[ids] = tau
-        self.muscle_torque[ids] = np.einsum("kij,kj->ki", moment, force)
-        self.excitation[ids] = u
-        self.force[ids] = force
-        self.activation[ids] = activation_step(self.muscles, a, u, self.dt)
+        self.fresh[rows] = False
+        self.desired_torque[rows] = tau
+        self.muscle_torque[rows] = np.einsum("kij,kj->ki", moment, force)
+        self.excitation[rows] = u
+        self.force[rows] = force
+        self.activation[rows] = activation_step(self.muscles, a, u, self.dt)
         broken = ~np.isfinite(force).all(axis=1)
         if broken.any():
             force[broken] = 0.0
             self._end(ids[broken], TERMINATION_REASONS.index("nonfinite"))
-        for k, i in enumerate(ids):
-            if broken[k]:
-                continue
-            d = self.datas[i]
-            d.ctrl[:] = force[k]
-            mujoco.mj_step2(m, d)
-            mujoco.mj_step1(m, d)
-            self._read(i)
+            self._park(ids[broken])
+            ids, force = ids[~broken], force[~broken]
+            rows = ids
+        self.views.ctrl[rows] = force
+        mujoco.mj_step2(self.world, self.data)
+        mujoco.mj_step1(self.world, self.data)
+        self._read(ids)
+        self.sim_time[rows] += self.dt
 
-    def muscle_matrices(self, ids: np.ndarray) -> tuple[MuscleState, np.ndarray]:
+    def _park(self, ids: np.ndarray) -> None:
+        """Put non-finite copies back at the upright pose at rest, so that nothing non-finite reaches the
+        world's collision and solver stages (their environments have already ended)."""
+        v = self.views
+        v.qpos[ids], v.qvel[ids], v.qacc_warmstart[ids], v.ctrl[ids] = self._park_qpos, 0.0, 0.0, 0.0
+        mujoco.mj_step1(self.world, self.data)
+
+    def muscle_matrices(self, ids: np.ndarray | slice) -> tuple[MuscleState, np.ndarray]:
         """Eq. 5 terms per muscle and the joint-space moment matrix J_M^T = -dL/dq^T on the actuated dofs.
 
         Returns the MuscleState (gain dF/da and passive F(0), (k, 18)) and the moment matrix (k, 6, 18), so
         that Eq. 6 is A = moment * gain (J_M^T dF/da) and b = moment @ passive (J_M^T F(0)).
         """
-        m, ix = self.model, self.index
+        ix = self.index
         state = muscle_state(self.muscles, self.sensors[ids, ix.sensor_length], self.sensors[ids, ix.sensor_velocity])
-        dense = np.zeros((ids.size, m.ntendon * m.nv))
-        dense[:, self._scatter] = self.ten_J[ids]
-        moment = -dense.reshape(ids.size, m.ntendon, m.nv).transpose(0, 2, 1)[:, ix.actuated_dofs, :]
-        return state, moment
+        ten_J = self.ten_J[ids]
+        moment = np.zeros((ten_J.shape[0], ix.actuated_dofs.size * ix.n_muscles))
+        moment[:, self._moment_slots] = -ten_J[:, self._moment_entries]
+        return state, moment.reshape(-1, ix.actuated_dofs.size, ix.n_muscles)
 
-    def _read(self, i: int) -> None:
-        d = self.datas[i]
-        self.sensors[i] = d.sensordata
-        self.ten_J[i] = d.ten_J
-        mujoco.mj_fullM(self.model, d, self.mass[i])
-        self.bias[i] = d.qfrc_bias
-        self.constraint[i] = d.qfrc_constraint
-        self.qpos[i] = d.qpos
-        self.qvel[i] = d.qvel
+    def _read(self, ids: np.ndarray) -> None:
+        """Copy the world's results for environments `ids` into the batch arrays."""
+        v = self.views
+        if ids.size == self.n_envs:  # the usual case: plain copies instead of gathers
+            ids = slice(None)  # type: ignore[assignment]
+        self.sensors[ids] = v.sensordata[ids]
+        self.ten_J[ids] = v.ten_J[ids]
+        self._padded_M[ids, :-1] = v.M[ids]
+        self.mass[ids] = self._padded_M[ids][:, self._mass_gather]
+        self.bias[ids] = v.qfrc_bias[ids]
+        self.constraint[ids] = v.qfrc_constraint[ids]
+        self.qpos[ids] = v.qpos[ids]
+        self.qvel[ids] = v.qvel[ids]
+        feet = v.xpos[ids][:, self._foot_rows, 0]
+        self.ankle[ids] = 0.5 * (feet[:, 0] + feet[:, 1])
+
+    def biped_data(self, i: int) -> mujoco.MjData:
+        """A single-model MjData holding environment i's current world state, forward-computed."""
+        d, v = mujoco.MjData(self.model), self.views
+        d.qpos, d.qvel, d.ctrl, d.qacc_warmstart = v.qpos[i], v.qvel[i], v.ctrl[i], v.qacc_warmstart[i]
+        d.time = self.sim_time[i]
+        mujoco.mj_forward(self.model, d)
+        return d
 
     def _foot_positions(self, ids: np.ndarray) -> np.ndarray:
         rows = self.index.sensor_body_pos[[3, 6]]  # foot_r, foot_l
@@ -309,7 +354,8 @@ class BatchedBalanceEnv:
     def _end(self, ids: np.ndarray, reason: int) -> None:
         self.reason[ids] = reason
         self.alive[ids] = False
-        self.end_time[ids] = [self.datas[i].time for i in ids]
+        self.end_time[ids] = self.sim_time[ids]
+        self.views.ctrl[ids] = 0.0
 
     # ----------------------------------------------------------------------------------- read-outs
     def observation(self) -> np.ndarray:
@@ -330,7 +376,7 @@ class BatchedBalanceEnv:
 
     def ankle_x(self) -> np.ndarray:
         """Mean x of the two ankle joints (N,)."""
-        return np.array([np.mean([d.xpos[b][0] for b in self.index.foot_bodies]) for d in self.datas])
+        return self.ankle.copy()
 
     def joint_angles(self) -> np.ndarray:
         """(N, 7): pelvis tilt, then hip, knee, ankle right and left (rad)."""

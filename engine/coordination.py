@@ -128,16 +128,28 @@ class MuscleCoordinationNet(nn.Module):
         return torch.relu(torch.tanh(self.body(x)))
 
 
-@dataclass
 class NetworkCoordinator:
-    """A coordinator backed by an MCN, evaluated batched at every physics step."""
+    """A coordinator backed by an MCN, evaluated batched at every physics step.
 
-    net: MuscleCoordinationNet
+    It runs on a snapshot of the network's weights taken at construction (transposed and contiguous, one
+    addmm per layer: about a fifth faster than the module call at 64 environments); build a new one after
+    the network changes.
+    """
+
+    def __init__(self, net: MuscleCoordinationNet):
+        self.net = net
+        linears = [layer for layer in net.body if isinstance(layer, nn.Linear)]
+        self._layers = [(layer.weight.detach().t().contiguous(), layer.bias.detach().clone()) for layer in linears]
+        self._slope = next(layer.negative_slope for layer in net.body if isinstance(layer, nn.LeakyReLU))
 
     def excitations(self, A: np.ndarray, b: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        x = torch.from_numpy(coordinator_features(A, b, tau).astype(np.float32))
+        h = torch.from_numpy(coordinator_features(A, b, tau).astype(np.float32))
         with torch.inference_mode():
-            return self.net(x).numpy().astype(float)
+            for k, (weight, bias) in enumerate(self._layers):
+                h = torch.addmm(bias, h, weight)
+                if k < len(self._layers) - 1:
+                    nn.functional.leaky_relu_(h, self._slope)
+            return torch.relu_(torch.tanh_(h)).numpy().astype(float)
 
     def reset(self, mask: np.ndarray) -> None:
         pass

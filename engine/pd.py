@@ -25,6 +25,7 @@ def stable_pd_torques(
     """
     p = -kp * (qpos + dt * qvel - target)
     d = -kv * qvel
-    lhs = mass_matrix + dt * np.diag(kv)
+    lhs = mass_matrix.copy()
+    lhs[..., np.arange(kv.size), np.arange(kv.size)] += dt * kv
     qacc = np.linalg.solve(lhs, (p + d - bias + constraint)[..., None])[..., 0]
     return p + d - dt * kv * qacc

@@ -19,7 +19,7 @@ def test_eq5_6_matrices_match_finite_differences_of_simulated_torques():
     state, moment = env.muscle_matrices(np.array([0]))
     A = moment * state.gain[:, None, :]
     b = np.einsum("kij,kj->ki", moment, state.passive)
-    m, d = env.model, env.datas[0]
+    m, d = env.model, env.biped_data(0)
     probe = mujoco.MjData(m)
 
     def actuated_torque(a: np.ndarray) -> np.ndarray:
@@ -121,7 +121,7 @@ def test_pd_hold_at_kp300_falls_and_reports_a_reason():
 def test_nonfinite_state_ends_the_episode_without_crashing():
     env = BatchedBalanceEnv(2, seed=0)
     env.reset(initial_ankle=np.array([[0.09, 0.0], [0.09, 0.0]]))
-    env.datas[1].qvel[4] = np.nan
+    env.views.qvel[1, 4] = np.nan
     env.qvel[1, 4] = np.nan
     env.sensors[1, env.index.sensor_length] = np.nan
     _, _, terminated, _, info = env.step(np.tile(env.config.target_posture, (2, 1)))

@@ -52,7 +52,7 @@ class WorldViews:
     qacc_warmstart: np.ndarray  # (N, nv)
     ctrl: np.ndarray  # (N, nu)
     sensordata: np.ndarray  # (N, nsensordata)
-    ten_J: np.ndarray  # (N, nJten) in the single model's sparse layout
+    ten_J: np.ndarray  # noqa: N815 (MjData's name)  (N, nJten) in the single model's sparse layout
     M: np.ndarray  # (N, nM): the sparse inertia matrix in the single model's layout
     qfrc_bias: np.ndarray  # (N, nv)
     qfrc_constraint: np.ndarray  # (N, nv)

@@ -69,8 +69,9 @@ def _worker(args: tuple[int, float, str, int]) -> float:
 
 
 def bench_sim(n_envs: int = 64, seconds: float = 5.0, coordinator: str = "mcn") -> dict:
+    # Best of three for both figures: this VM's timings vary by 10-20% from run to run.
     raw = max(raw_rollout_throughput(threads=1, seed=s) for s in range(3))
-    one = closed_loop_throughput(n_envs, seconds, coordinator)
+    one = max(closed_loop_throughput(n_envs, seconds, coordinator, seed=s) for s in range(3))
     ctx = mp.get_context("spawn")
     with ctx.Pool(2) as pool:
         both = sum(pool.map(_worker, [(n_envs, seconds, coordinator, s) for s in range(2)]))
@@ -200,7 +201,7 @@ def bench_region(
         "adaptive_wall_s": round(adaptive_s, 1),
         "adaptive_simulations": adaptive["json"]["figures"]["trials"],
         "margins": bench_margins(dense["json"]),
-        "rest_exit_agreement": rest_exit_agreement(controller, trials=100),
+        "rest_exit_agreement": rest_exit_agreement(controller, trials=300),
         "adaptive_vs_reference": _against_reference(controller, adaptive["json"]),
     }
 

@@ -17,7 +17,11 @@ from engine.controller import Controller, load_controller, make_env
 from engine.muscles import MuscleParameters
 from engine.processes import die_with_parent, single_thread_torch
 
-SETTLE_SPEED = 0.01  # m/s: a trial has settled once its COM speed stays below this for good
+SETTLE_SPEED = 0.03
+"""m/s: a trial has settled once its COM speed stays below this for good. The shipped controllers keep a
+residual sway, a limit cycle of 1.7-2.2 cm/s COM speed amplitude (the 10th-90th percentile over 128
+successes of each method), so the threshold sits just above it; at 5 cm/s a failing trial was seen to pass
+a 2-s window before it fell."""
 
 
 @dataclass(frozen=True)

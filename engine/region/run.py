@@ -42,6 +42,7 @@ def compute_region(
     adaptive: AdaptiveConfig | None = None,
     rest_exit_s: float | None = REST_EXIT_S,
     progress: Callable[[float, str], None] | None = None,
+    envs_per_worker: int = 64,
 ) -> dict:
     """Run the trials and build the regions; returns {"json": ..., "trials": TrialBatch, "figure": Figure}."""
     profile = profile or MuscleProfile()
@@ -49,7 +50,7 @@ def compute_region(
     muscles = None if profile.is_healthy() else profile.muscles()
     start = time.perf_counter()
     report = progress or (lambda fraction, message: None)
-    with TrialRunner(controller, workers, 32, muscles, rest_exit_s) as runner:
+    with TrialRunner(controller, workers, envs_per_worker, muscles, rest_exit_s) as runner:
         if strategy == "dense":
             initial = sample_initial_states(trials, seed)
             batch = runner.run(

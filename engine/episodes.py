@@ -76,7 +76,7 @@ def settle_time(time: np.ndarray, speed: np.ndarray, threshold: float = SETTLE_S
 def run_trials(
     controller: Controller,
     initial_ankle: np.ndarray,
-    n_envs: int = 32,
+    n_envs: int = 64,
     muscles: MuscleParameters | None = None,
     keep_trajectories: bool = False,
     seed: int = 0,
@@ -195,7 +195,7 @@ class TrialRunner:
         self,
         spec: str,
         workers: int = 2,
-        n_envs: int = 32,
+        n_envs: int = 64,
         muscles: MuscleParameters | None = None,
         rest_exit_s: float | None = None,
     ):
@@ -253,7 +253,7 @@ def run_trials_parallel(
     spec: str,
     initial_ankle: np.ndarray,
     workers: int = 2,
-    n_envs: int = 32,
+    n_envs: int = 64,
     muscles: MuscleParameters | None = None,
     keep_trajectories: bool = False,
     seed: int = 0,

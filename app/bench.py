@@ -7,6 +7,7 @@ so the worker simulates during the measurement, then: single-state margin reques
 
 from __future__ import annotations
 
+import asyncio
 import json
 import os
 import signal
@@ -14,7 +15,6 @@ import socket
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -93,41 +93,51 @@ def _wait_healthy(base: str, process: subprocess.Popen, timeout: float = 90) -> 
     raise RuntimeError("server did not start")
 
 
-def _single_state_load(base: str, key: str, region_id: int, requests: int, threads: int) -> dict:
+def _single_state_load(base: str, key: str, region_id: int, requests: int, connections: int) -> dict:
+    """`requests` one-state margin requests over `connections` keep-alive connections, each sending its
+    next request when the previous answer has arrived. The client is a few lines of asyncio over raw
+    HTTP/1.1, so that it spends tens of microseconds per request and the figures are the server's."""
+    host, port = base.removeprefix("http://").split(":")
     rng = np.random.default_rng(0)
-    states = np.column_stack([rng.uniform(-0.1, 0.2, requests), rng.uniform(-0.6, 0.6, requests)]).tolist()
+    states = np.column_stack([rng.uniform(-0.1, 0.2, requests), rng.uniform(-0.6, 0.6, requests)])
+    head = f"POST /api/v1/regions/{region_id}/margins HTTP/1.1\r\nHost: {host}\r\nX-API-Key: {key}\r\n"
+    payloads = []
+    for x, v in states:
+        body = json.dumps({"states": [[float(x), float(v)]]}).encode()
+        payloads.append(f"{head}Content-Type: application/json\r\nContent-Length: {len(body)}\r\n\r\n".encode() + body)
     latencies: list[float] = []
-    errors = 0
-    lock = threading.Lock()
-    next_index = iter(range(requests))
+    statuses: list[int] = []
+    pending = iter(payloads)
 
-    def run() -> None:
-        nonlocal errors
-        with httpx.Client(base_url=base, headers={"X-API-Key": key}, timeout=30) as client:
-            while True:
-                with lock:
-                    i = next(next_index, None)
-                if i is None:
-                    return
+    async def connection() -> None:
+        reader, writer = await asyncio.open_connection(host, int(port))
+        try:
+            for payload in pending:
                 start = time.perf_counter()
-                r = client.post(f"/api/v1/regions/{region_id}/margins", json={"states": [states[i]]})
-                elapsed = time.perf_counter() - start
-                with lock:
-                    latencies.append(elapsed)
-                    errors += r.status_code != 200
+                writer.write(payload)
+                status = int((await reader.readline()).split()[1])
+                length = 0
+                while (line := await reader.readline()) not in (b"\r\n", b""):
+                    name, _, value = line.partition(b":")
+                    if name.strip().lower() == b"content-length":
+                        length = int(value)
+                await reader.readexactly(length)
+                latencies.append(time.perf_counter() - start)
+                statuses.append(status)
+        finally:
+            writer.close()
 
-    workers = [threading.Thread(target=run) for _ in range(threads)]
-    start = time.perf_counter()
-    for w in workers:
-        w.start()
-    for w in workers:
-        w.join()
-    wall = time.perf_counter() - start
+    async def run() -> float:
+        start = time.perf_counter()
+        await asyncio.gather(*(connection() for _ in range(connections)))
+        return time.perf_counter() - start
+
+    wall = asyncio.run(run())
     ms = np.asarray(latencies) * 1000
     return {
         "requests": requests,
-        "threads": threads,
-        "errors": errors,
+        "connections": connections,
+        "errors": int(sum(status != 200 for status in statuses)),
         "requests_per_s": round(requests / wall, 1),
         "p50_ms": round(float(np.percentile(ms, 50)), 2),
         "p99_ms": round(float(np.percentile(ms, 99)), 2),
@@ -147,7 +157,7 @@ def _batch(base: str, key: str, region_id: int, n: int) -> dict:
     return {"states": count, "request_bytes": len(body), "seconds": round(wall, 3), "states_per_s": round(count / wall)}
 
 
-def bench_api(requests: int = 2000, threads: int = 8, batch_states: int = 100_000, with_job: bool = True) -> dict:
+def bench_api(requests: int = 2000, connections: int = 8, batch_states: int = 100_000, with_job: bool = True) -> dict:
     with tempfile.TemporaryDirectory(prefix="balance-bench-") as tmp:
         data_dir = Path(tmp) / "data"
         port = _free_port()
@@ -186,7 +196,7 @@ def bench_api(requests: int = 2000, threads: int = 8, batch_states: int = 100_00
                 time.sleep(3)  # let the worker start simulating
             api.post(f"/api/v1/regions/{region_id}/margins", json={"states": [[0.0, 0.0]]}).raise_for_status()
             job_before = api.get(f"/api/v1/jobs/{job['id']}").json()["status"] if job else None
-            single = _single_state_load(base, key, region_id, requests, threads)
+            single = _single_state_load(base, key, region_id, requests, connections)
             batch = _batch(base, key, region_id, batch_states)
             job_after = api.get(f"/api/v1/jobs/{job['id']}").json()["status"] if job else None
         finally:

@@ -97,7 +97,7 @@ def cmd_users_create(args: argparse.Namespace) -> int:
 def cmd_bench_api(args: argparse.Namespace) -> int:
     from app.bench import bench_api
 
-    result = bench_api(args.requests, args.threads, args.batch_states, with_job=not args.no_job)
+    result = bench_api(args.requests, args.connections, args.batch_states, with_job=not args.no_job)
     print(json.dumps(result, indent=2) if args.json else "\n".join(f"{k}: {v}" for k, v in result.items()))
     return 0
 
@@ -143,7 +143,7 @@ def parser() -> argparse.ArgumentParser:
 
     ba = cli.bench.add_parser("api", help="margin requests per second and latency, and one large batch, over HTTP")
     ba.add_argument("--requests", type=engine_cli.int_range(10, 10**6, "--requests"), default=2000)
-    ba.add_argument("--threads", type=engine_cli.int_range(1, 64, "--threads"), default=8)
+    ba.add_argument("--connections", type=engine_cli.int_range(1, 64, "--connections"), default=8)
     ba.add_argument("--batch-states", type=engine_cli.int_range(1, 10**6, "--batch-states"), default=100_000)
     ba.add_argument("--no-job", action="store_true", help="do not run a region job during the measurement")
     ba.add_argument("--json", action="store_true")

@@ -10,6 +10,7 @@ from fastapi.exceptions import RequestValidationError
 from app.api.errors import BodySizeLimit, validation_exception_handler
 from app.api.routes import controllers, dashboard, jobs, margins, regions, subjects
 from app.core.config import Settings, get_settings
+from app.core.lookups import LookupCache
 from app.db import Database
 
 API_PREFIX = "/api/v1"
@@ -44,6 +45,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     app.state.db = Database(settings.resolved_database_url())
+    app.state.lookups = LookupCache(settings.lookup_cache_seconds)
     app.add_exception_handler(RequestValidationError, validation_exception_handler)
     app.include_router(api_router())
     app.include_router(dashboard.router)

@@ -47,6 +47,11 @@ class MarginCache:
         # (and keep equal ids of different databases apart) without hashing the polygon on every request.
         return f"{region.id}|{region.created_at.isoformat()}"
 
+    def ready(self, region: Region) -> bool:
+        """Whether get() would answer at once (without building)."""
+        with self._lock:
+            return self.key(region) in self._items
+
     def get(self, region: Region) -> RegionMargin:
         key = self.key(region)
         with self._lock:

@@ -10,6 +10,8 @@ from fastapi.testclient import TestClient
 from service_fixtures import OMEGA, insert_square_region, migrated_database, new_key, settings_for
 from sqlalchemy import func, select
 
+from app.accounts import revoke
+from app.core.lookups import LookupCache
 from app.main import create_app
 from app.models import Job, Profile, Subject
 
@@ -423,3 +425,38 @@ def test_margin_cache_builds_a_region_once_under_concurrent_first_requests(monke
     for t in threads:
         t.join()
     assert len(builds) == 1 and len(results) == 8 and all(r is results[0] for r in results)
+
+
+def test_lookup_cache_expires_and_evicts():
+    now = [0.0]
+    cache = LookupCache(ttl=5.0, size=2, clock=lambda: now[0])
+    cache.put("a", 1)
+    cache.put("b", 2)
+    assert cache.get("a") == 1  # a is now the most recent
+    cache.put("c", 3)
+    assert cache.get("b") is None and cache.get("a") == 1 and cache.get("c") == 3
+    now[0] = 5.0
+    assert cache.get("a") is None and cache.get("c") is None
+    off = LookupCache(ttl=0.0)
+    off.put("a", 1)
+    assert off.get("a") is None
+
+
+def test_cached_lookups_never_outlive_a_deleted_subject_or_a_revoked_key(service):
+    client, db, keys = service
+    h = auth(keys["a"])
+    sid = client.post("/api/v1/subjects", json={"label": "x"}, headers=h).json()["id"]
+    with db.read() as session:
+        clinic_id = session.get(Subject, sid).clinic_id
+    region_id = insert_square_region(db, clinic_id, sid)
+    url = f"/api/v1/regions/{region_id}/margins"
+    assert client.post(url, json={"states": [[0.0, 0.0]]}, headers=h).status_code == 200  # now cached
+    assert client.post(url, json={"states": [[0.0, 0.0]]}, headers=auth(keys["b"])).status_code == 404
+    assert client.delete(f"/api/v1/subjects/{sid}", headers=h).status_code == 204
+    assert client.post(url, json={"states": [[0.0, 0.0]]}, headers=h).status_code == 404
+
+    with db.write() as session:
+        assert revoke(session, keys["a"])
+    assert client.get("/api/v1/subjects", headers=h).status_code == 200  # remembered for lookup_cache_seconds
+    client.app.state.lookups.clear()  # what the expiry does after at most lookup_cache_seconds
+    assert client.get("/api/v1/subjects", headers=h).status_code == 401

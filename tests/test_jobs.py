@@ -175,6 +175,13 @@ def test_cancel_a_running_job(service):
         workers.start()
     job = client.post("/api/v1/jobs", json={"kind": "evaluate", "controller": "method1", "trials": 6}).json()
     wait_for(client, job["id"], lambda j: j["status"] == "running" and "evaluating" in (j["message"] or ""), 120)
+    # The job runs niced (job_niceness, default 10) under its worker, so API requests go first.
+    niced = []
+    for worker in (p for p in workers.processes if p.poll() is None):
+        expected = min(19, os.getpriority(os.PRIO_PROCESS, worker.pid) + 10)
+        children = Path(f"/proc/{worker.pid}/task/{worker.pid}/children").read_text().split()
+        niced += [os.getpriority(os.PRIO_PROCESS, int(c)) == expected for c in children]
+    assert any(niced)
     requested = client.post(f"/api/v1/jobs/{job['id']}/cancel").json()
     assert requested["cancel_requested"] is True
     cancelled = wait_for(client, job["id"], lambda j: j["status"] != "running", 30)

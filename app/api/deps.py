@@ -5,12 +5,15 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import Depends, HTTPException, Query, Request, status
+from fastapi.concurrency import run_in_threadpool
 from fastapi.security import APIKeyCookie, APIKeyHeader
 
 from app.accounts import clinic_for_key
 from app.core.config import Settings
+from app.core.lookups import LookupCache
 from app.db import Database
 from app.models import Clinic
+from app.security import hash_api_key
 
 API_KEY_HEADER = "X-API-Key"
 API_KEY_COOKIE = "balance_api_key"
@@ -27,19 +30,32 @@ def get_settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
-def current_clinic(
+def get_lookups(request: Request) -> LookupCache:
+    return request.app.state.lookups
+
+
+async def current_clinic(
     db: Annotated[Database, Depends(get_db)],
+    lookups: Annotated[LookupCache, Depends(get_lookups)],
     header_key: Annotated[str | None, Depends(header_scheme)],
     cookie_key: Annotated[str | None, Depends(cookie_scheme)],
 ) -> Clinic:
     key = header_key or cookie_key
     if not key:
         raise HTTPException(status.HTTP_401_UNAUTHORIZED, f"missing API key: send the {API_KEY_HEADER} header")
-    with db.read() as session:
-        clinic = clinic_for_key(session, key)
+    cache_key = ("api-key", hash_api_key(key))
+    clinic = lookups.get(cache_key)
     if clinic is None:
-        raise HTTPException(status.HTTP_401_UNAUTHORIZED, "unknown or revoked API key")
+        clinic = await run_in_threadpool(_clinic_for_key, db, key)
+        if clinic is None:
+            raise HTTPException(status.HTTP_401_UNAUTHORIZED, "unknown or revoked API key")
+        lookups.put(cache_key, clinic)
     return clinic
+
+
+def _clinic_for_key(db: Database, key: str) -> Clinic | None:
+    with db.read() as session:
+        return clinic_for_key(session, key)
 
 
 PAGE_LIMIT_MAX = 500
@@ -58,6 +74,7 @@ class Pagination:
 
 DbDep = Annotated[Database, Depends(get_db)]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
+LookupsDep = Annotated[LookupCache, Depends(get_lookups)]
 ClinicDep = Annotated[Clinic, Depends(current_clinic)]
 PageDep = Annotated[Pagination, Depends()]
 

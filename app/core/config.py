@@ -24,6 +24,16 @@ class Settings(BaseSettings):
     poll_seconds: float = Field(0.5, gt=0, description="how often an idle worker looks for queued jobs")
     cancel_grace_seconds: float = Field(5.0, ge=0, description="after a cancel, wait this long before terminating")
     max_attempts: int = Field(3, ge=1, le=100, description="runs of a job (first + re-queues after lost leases)")
+    lookup_cache_seconds: float = Field(
+        5.0,
+        ge=0,
+        le=300,
+        description="API keys and region rows are remembered this long (0: never); a revoked key "
+        "or a deleted region stops answering within it",
+    )
+    job_niceness: int = Field(
+        10, ge=0, le=19, description="nice value of job processes, so that API requests go before simulation"
+    )
     host: str = "127.0.0.1"
     port: int = Field(8000, ge=1, le=65535)
 

@@ -52,16 +52,24 @@ class Executor(Protocol):
 
 
 class LocalExecutor:
-    """Each job in its own spawned process (never fork: torch's threads)."""
+    """Each job in its own spawned process (never fork: torch's threads).
 
-    def __init__(self) -> None:
+    niceness: the job process (and the simulation processes it spawns, which inherit it) runs at this nice
+    value, so that on a machine shared with the API, requests are served before simulation steps.
+    """
+
+    def __init__(self, niceness: int = 0) -> None:
         self._context = mp.get_context("spawn")
+        self.niceness = niceness
 
     def start(self, kind: str, params: dict) -> LocalJobHandle:
         events = self._context.Queue()
         cancel = self._context.Event()
         process = self._context.Process(
-            target=_child_main, args=(kind, params, events, cancel), name=f"balance-job-{kind}", daemon=False
+            target=_child_main,
+            args=(kind, params, events, cancel, self.niceness),
+            name=f"balance-job-{kind}",
+            daemon=False,
         )
         process.start()
         return LocalJobHandle(process, events, cancel)
@@ -129,7 +137,8 @@ def _exit_when_parent_dies() -> None:
     threading.Thread(target=watch, daemon=True, name="parent-watch").start()
 
 
-def _child_main(kind: str, params: dict, events, cancel) -> None:
+def _child_main(kind: str, params: dict, events, cancel, niceness: int = 0) -> None:
+    os.nice(niceness)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     _exit_when_parent_dies()

@@ -53,7 +53,7 @@ class Worker:
     def __init__(self, settings: Settings, executor: Executor | None = None):
         self.settings = settings
         self.db = Database(settings.resolved_database_url())
-        self.executor = executor or LocalExecutor()
+        self.executor = executor or LocalExecutor(settings.job_niceness)
         self.id = worker_id()
         self.stopping = False
 

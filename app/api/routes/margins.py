@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import orjson
 from fastapi import APIRouter, Request
 from fastapi.concurrency import run_in_threadpool
@@ -13,12 +14,18 @@ from pydantic import ValidationError
 
 from app import margins_input
 from app import regions as views
-from app.api.deps import ClinicDep, DbDep, SettingsDep
+from app.api.deps import ClinicDep, DbDep, LookupsDep, SettingsDep
 from app.api.errors import validation_error
 from app.api.routes.regions import visible_region
+from app.db import Database
+from app.models import Region
 from app.schemas import MarginsRequest, MarginsResponse
 
 router = APIRouter(prefix="/regions", tags=["margins"])
+
+INLINE_STATES = 64
+"""Requests with at most this many states are answered on the event loop (tens of microseconds of work,
+less than the hop to a worker thread); larger ones, and a region's first request, go to a thread."""
 
 REQUEST_BODY = {
     "required": True,
@@ -65,18 +72,28 @@ async def _parse(request: Request, max_states: int):
 
 @router.post("/{region_id}/margins", response_model=MarginsResponse, openapi_extra={"requestBody": REQUEST_BODY})
 async def region_margins(
-    region_id: int, request: Request, clinic: ClinicDep, db: DbDep, settings: SettingsDep
+    region_id: int, request: Request, clinic: ClinicDep, db: DbDep, settings: SettingsDep, lookups: LookupsDep
 ) -> Response:
     """JSON {"states": [[x, v], ...]} or {"trajectory": {"time", "com_x", "com_v"}}, or a CSV (upload or body).
 
     Per state: recoverable, margin_m (signed distance to the BR in the (x, v/omega) plane, + inside), xcom_m,
     mos_toe_m, mos_heel_m, inside_lip; for a trajectory also its summary."""
     states, time = await _parse(request, settings.max_states_per_request)
+    key = ("region", clinic.id, region_id)
+    region = lookups.get(key)
+    if region is None:
+        region = await run_in_threadpool(_load_region, db, clinic.id, region_id)
+        lookups.put(key, region)
+    if len(states) <= INLINE_STATES and views.margin_cache.ready(region):
+        return Response(_answer(region, states, time), media_type="application/json")
+    return Response(await run_in_threadpool(_answer, region, states, time), media_type="application/json")
 
-    def compute():
-        with db.read() as session:
-            region = visible_region(session, clinic.id, region_id)
-            body = views.margins_body(region, states, time, as_arrays=True)
-            return orjson.dumps(body, option=orjson.OPT_SERIALIZE_NUMPY)
 
-    return Response(await run_in_threadpool(compute), media_type="application/json")
+def _load_region(db: Database, clinic_id: int, region_id: int) -> Region:
+    with db.read() as session:
+        return visible_region(session, clinic_id, region_id)
+
+
+def _answer(region: Region, states: np.ndarray, time: np.ndarray | None) -> bytes:
+    body = views.margins_body(region, states, time, as_arrays=True)
+    return orjson.dumps(body, option=orjson.OPT_SERIALIZE_NUMPY)

@@ -7,7 +7,7 @@ from sqlalchemy import func, select
 
 from app import regions as region_views
 from app import subjects as service
-from app.api.deps import ClinicDep, DbDep, PageDep, not_found
+from app.api.deps import ClinicDep, DbDep, LookupsDep, PageDep, not_found
 from app.models import Region
 from app.schemas import Page, ProfilePublic, RegionSummary, SubjectCreate, SubjectPublic, SubjectUpdate
 from engine.profiles import MuscleProfile
@@ -71,13 +71,14 @@ def list_profile_versions(subject_id: int, clinic: ClinicDep, db: DbDep) -> list
 
 
 @router.delete("/{subject_id}", status_code=status.HTTP_204_NO_CONTENT)
-def delete_subject(subject_id: int, clinic: ClinicDep, db: DbDep) -> Response:
+def delete_subject(subject_id: int, clinic: ClinicDep, db: DbDep, lookups: LookupsDep) -> Response:
     """Deletes the subject with its profile versions and regions; its jobs stay (without the subject)."""
     with db.write() as session:
         subject = service.get_subject(session, clinic.id, subject_id)
         if subject is None:
             raise not_found("subject", subject_id)
         session.delete(subject)
+    lookups.clear()  # its regions may be cached; deletions are rare, so forget everything
     return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 

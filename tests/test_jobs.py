@@ -179,8 +179,7 @@ def test_cancel_a_running_job(service):
     niced = []
     for worker in (p for p in workers.processes if p.poll() is None):
         expected = min(19, os.getpriority(os.PRIO_PROCESS, worker.pid) + 10)
-        children = Path(f"/proc/{worker.pid}/task/{worker.pid}/children").read_text().split()
-        niced += [os.getpriority(os.PRIO_PROCESS, int(c)) == expected for c in children]
+        niced += [os.getpriority(os.PRIO_PROCESS, child) == expected for child in children_of(worker.pid)]
     assert any(niced)
     requested = client.post(f"/api/v1/jobs/{job['id']}/cancel").json()
     assert requested["cancel_requested"] is True
@@ -192,3 +191,24 @@ def test_cancel_a_running_job(service):
     finished = wait_for(client, quick["id"], lambda j: j["status"] not in ("queued", "running"), 120)
     assert finished["status"] == "succeeded", finished["error"]
     assert finished["result"]["evaluation"]["trials"] == 1
+
+
+def test_train_job_registers_a_controller_that_evaluate_jobs_can_use(service):
+    client, workers = service
+    if not any(p.poll() is None for p in workers.processes):
+        workers.start()
+    tiny = {"iterations": 1, "envs_per_worker": 2, "mcn_pretrain_transitions": 64, "mcn_pretrain_steps": 2}
+    job = client.post("/api/v1/jobs", json={"kind": "train", "name": "tiny", "method": 2, **tiny}).json()
+    trained = wait_for(client, job["id"], lambda j: j["status"] not in ("queued", "running"), 300)
+    assert trained["status"] == "succeeded", trained["error"]
+    assert trained["result"]["controller"] == "tiny" and len(trained["result"]["sha256"]) == 64
+
+    listed = {c["name"]: c for c in client.get("/api/v1/controllers").json()}
+    assert not listed["tiny"]["shipped"] and listed["tiny"]["sha256"] == trained["result"]["sha256"]
+    assert listed["tiny"]["metadata"]["train_config"]["method"] == 2
+    assert listed["tiny"]["metadata"]["iterations"] == 1
+
+    job = client.post("/api/v1/jobs", json={"kind": "evaluate", "controller": "tiny", "trials": 2}).json()
+    evaluated = wait_for(client, job["id"], lambda j: j["status"] not in ("queued", "running"), 180)
+    assert evaluated["status"] == "succeeded", evaluated["error"]
+    assert evaluated["result"]["evaluation"]["trials"] == 2

@@ -22,6 +22,28 @@ SETTLE_SPEED = 0.03
 residual sway, a limit cycle of 1.7-2.2 cm/s COM speed amplitude (the 10th-90th percentile over 128
 successes of each method), so the threshold sits just above it; at 5 cm/s a failing trial was seen to pass
 a 2-s window before it fell."""
+REST_DISTANCE = 0.02
+"""m: the early exit at rest also needs the COM within this of where the controller comes to rest from the
+target posture. Successes end within 7 mm of it (1st-99th percentile, method 1); a trial that hovered
+slowly 5 cm behind it for 2 s, then fell, is why the position counts too."""
+REST_PROBE_ANKLE = 0.09745
+"""rad: the ankle angle of the target posture's trial (zero velocity), whose resting COM x anchors the
+early exit and the adaptive search's rays: the mean initial ankle angle of every method."""
+
+
+@dataclass(frozen=True)
+class RestExit:
+    """End a trial early as `settled`, counted as a success, once for `seconds` its COM speed has stayed
+    under `speed` and its COM x within `distance` of `anchor_x`.
+
+    The controller is a time-invariant feedback law, so a trial held this still at its own resting point has
+    reached its attractor. How often this gives another outcome than the full 10-s trial is measured by
+    `balance bench region` and reported in the README."""
+
+    seconds: float
+    anchor_x: float  # m, COM x relative to the ankle
+    speed: float = SETTLE_SPEED
+    distance: float = REST_DISTANCE
 
 
 @dataclass(frozen=True)
@@ -80,24 +102,20 @@ def run_trials(
     muscles: MuscleParameters | None = None,
     keep_trajectories: bool = False,
     seed: int = 0,
-    rest_exit_s: float | None = None,
+    rest_exit: RestExit | None = None,
     full_history: bool = False,
 ) -> TrialBatch:
     """Run one episode per row of initial_ankle (K, 2) with the controller on one batched environment.
 
     The batch stays full: an environment whose trial ends starts the next waiting trial at once, so the
     per-step cost of the batch is not spent on a few long trials at the end of each group.
-
-    rest_exit_s: when set, a trial whose COM speed stays under SETTLE_SPEED for this long ends early as
-    `settled`, counted as a success: the controller is a time-invariant feedback law and the COM has come
-    to rest near its attractor. The agreement of this rule with full 10-s trials is measured by
-    `balance bench region` and reported in the README. None runs every trial to the end.
+    rest_exit: end trials early at rest (see RestExit); None runs every trial to the end.
     """
     initial_ankle = np.asarray(initial_ankle, dtype=float).reshape(-1, 2)
     K = len(initial_ankle)
     n = max(1, min(n_envs, K))
     env = make_env(controller, n, seed=seed, muscles=muscles)
-    rest_steps = None if rest_exit_s is None else max(1, round(rest_exit_s * controller.env_config.control_hz))
+    rest_steps = None if rest_exit is None else max(1, round(rest_exit.seconds * controller.env_config.control_hz))
     trial_of = np.full(n, -1)  # the trial each environment runs; -1: idle
     at_rest = np.zeros(n, dtype=int)
     rows: list[list[np.ndarray]] = [[] for _ in range(K)]
@@ -142,8 +160,11 @@ def run_trials(
             trial = trial_of[slot]
             rows[trial].append(current[slot])
             final_joints[trial], final_com[trial] = joints[slot], com[slot]
-        if rest_steps is not None:
-            at_rest = np.where((np.abs(com[:, 1]) < SETTLE_SPEED) & env.alive & running, at_rest + 1, 0)
+        if rest_exit is not None:
+            still = (np.abs(com[:, 1]) < rest_exit.speed) & (
+                np.abs(com[:, 0] - rest_exit.anchor_x) < rest_exit.distance
+            )
+            at_rest = np.where(still & env.alive & running, at_rest + 1, 0)
             done = np.flatnonzero(env.alive & running & (at_rest >= rest_steps))
             if done.size:
                 env.end(done, "settled")
@@ -179,8 +200,8 @@ def _init_worker(spec: str, muscles: MuscleParameters | None) -> None:
 
 
 def _run_in_worker(args: tuple) -> TrialBatch:
-    initial_ankle, n_envs, keep, seed, rest_exit_s, full = args
-    return run_trials(_WORKER["controller"], initial_ankle, n_envs, _WORKER["muscles"], keep, seed, rest_exit_s, full)
+    initial_ankle, n_envs, keep, seed, rest_exit, full = args
+    return run_trials(_WORKER["controller"], initial_ankle, n_envs, _WORKER["muscles"], keep, seed, rest_exit, full)
 
 
 class TrialRunner:
@@ -199,10 +220,15 @@ class TrialRunner:
         muscles: MuscleParameters | None = None,
         rest_exit_s: float | None = None,
     ):
+        """rest_exit_s: end trials early after this long at rest (RestExit), anchored where this controller
+        and profile come to rest from the target posture (one full trial, run on first use); no early exit
+        when None or when that trial fails."""
         self.spec, self.workers, self.n_envs = str(spec), workers, n_envs
         self.muscles, self.rest_exit_s = muscles, rest_exit_s
         self._pool = None
         self._local = None
+        self._rest_exit: RestExit | None = None
+        self._rest_probed = False
 
     def __enter__(self) -> TrialRunner:
         if self.workers > 1:
@@ -226,18 +252,38 @@ class TrialRunner:
         full_history: bool = False,
     ) -> TrialBatch:
         """One trial per row of initial_ankle (K, 2), results in the same order."""
+        return self._run(initial_ankle, keep_trajectories, seed, progress, full_history, self.rest_exit)
+
+    @property
+    def rest_exit(self) -> RestExit | None:
+        """The early-exit rule in use (probing the resting point on first use), or None."""
+        if self.rest_exit_s is not None and not self._rest_probed:
+            probe = self._run(np.array([[REST_PROBE_ANKLE, 0.0]]), False, 0, None, False, None)
+            if probe.success[0]:
+                self._rest_exit = RestExit(self.rest_exit_s, float(probe.final_com[0, 0]))
+            self._rest_probed = True
+        return self._rest_exit
+
+    def _run(
+        self,
+        initial_ankle: np.ndarray,
+        keep_trajectories: bool,
+        seed: int,
+        progress: Callable[[int, int], None] | None,
+        full_history: bool,
+        rest_exit: RestExit | None,
+    ) -> TrialBatch:
         initial_ankle = np.asarray(initial_ankle, dtype=float).reshape(-1, 2)
         if self._pool is None:
             controller = self._local or load_controller(self.spec)
             return run_trials(
-                controller, initial_ankle, self.n_envs, self.muscles, keep_trajectories, seed, self.rest_exit_s
+                controller, initial_ankle, self.n_envs, self.muscles, keep_trajectories, seed, rest_exit, full_history
             )
         # Chunks of up to 4 batches (the batch refills within a chunk), at least one per worker.
         size = max(1, min(4 * self.n_envs, -(-len(initial_ankle) // self.workers)))
         chunks = [initial_ankle[i : i + size] for i in range(0, len(initial_ankle), size)]
         jobs = [
-            (c, self.n_envs, keep_trajectories, seed + i * size, self.rest_exit_s, full_history)
-            for i, c in enumerate(chunks)
+            (c, self.n_envs, keep_trajectories, seed + i * size, rest_exit, full_history) for i, c in enumerate(chunks)
         ]
         parts = []
         done = 0

@@ -6,7 +6,7 @@ import numpy as np
 
 from engine.balance_env import TERMINATION_REASONS
 from engine.controller import controller_hash
-from engine.episodes import TrialBatch, run_trials_parallel
+from engine.episodes import SETTLE_SPEED, TrialBatch, run_trials_parallel
 from engine.muscles import MuscleParameters
 from engine.rsi import InitialStateDistribution
 from engine.train import method_distribution
@@ -51,7 +51,7 @@ def summarise(trials: TrialBatch) -> dict:
             "mean": _stat(np.mean, settled),
             "sd": _stat(np.std, settled),
             "settled_fraction_of_successes": float(len(settled) / max(len(settle), 1)),
-            "threshold_m_per_s": 0.01,
+            "threshold_m_per_s": SETTLE_SPEED,
         },
     }
 

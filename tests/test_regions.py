@@ -9,6 +9,7 @@ import pytest
 from pydantic import ValidationError
 from shapely.geometry import box
 
+from engine.balance_env import TERMINATION_REASONS
 from engine.profiles import MuscleProfile
 from engine.region.adaptive import AdaptiveConfig
 from engine.region.geometry import alpha_shape, iou, zero_velocity_range
@@ -129,3 +130,21 @@ def test_weaker_muscles_do_not_balance_better():
     weak = run_trials_parallel(SHIPPED, initial, workers=2, muscles=MuscleProfile(strength=0.7).muscles())
     assert weak.success.sum() <= healthy.success.sum()
     assert healthy.success.sum() > 0
+
+
+def test_early_exit_at_rest_is_anchored_and_agrees_with_full_trials():
+    from engine.episodes import REST_DISTANCE, TrialRunner
+
+    initial = np.array([[0.09745, 0.0], [0.15, -0.3], [0.45, 0.0]])  # at rest, a recoverable push, a fall
+    with TrialRunner(SHIPPED, workers=1, rest_exit_s=1.0) as runner:
+        rule = runner.rest_exit
+        early = runner.run(initial)
+    with TrialRunner(SHIPPED, workers=1) as runner:
+        assert runner.rest_exit is None
+        full = runner.run(initial)
+    assert rule is not None and 0.0 < rule.anchor_x < 0.1 and rule.distance == REST_DISTANCE
+    assert full.success.tolist() == early.success.tolist() == [True, True, False]
+    assert TERMINATION_REASONS[early.reason[0]] == "settled" and early.end_time[0] < 5.0
+    assert TERMINATION_REASONS[full.reason[0]] == "time_limit" and full.end_time[0] == pytest.approx(10.0)
+    assert abs(early.final_com[0, 0] - rule.anchor_x) < rule.distance
+    assert early.reason[2] == full.reason[2] and early.end_time[2] == pytest.approx(full.end_time[2])

@@ -11,6 +11,7 @@ import hashlib
 import json
 import time
 from collections.abc import Callable
+from dataclasses import asdict
 from pathlib import Path
 
 from engine.balance_env import TERMINATION_REASONS, upright_omega
@@ -51,6 +52,7 @@ def compute_region(
     start = time.perf_counter()
     report = progress or (lambda fraction, message: None)
     with TrialRunner(controller, workers, envs_per_worker, muscles, rest_exit_s) as runner:
+        rest_exit = runner.rest_exit
         if strategy == "dense":
             initial = sample_initial_states(trials, seed)
             batch = runner.run(
@@ -105,7 +107,7 @@ def compute_region(
         else:
             raise ValueError(f"strategy must be 'dense' or 'adaptive', got {strategy!r}")
     figures["wall_time_s"] = round(time.perf_counter() - start, 2)
-    figures["early_rest_exit_s"] = rest_exit_s
+    figures["early_rest_exit"] = None if rest_exit is None else asdict(rest_exit)
     payload = {
         "strategy": strategy,
         "polygons": polygons,

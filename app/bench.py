@@ -1,8 +1,9 @@
 """`balance bench api`: margin throughput and latency over HTTP against a real server with a busy worker.
 
-Starts `balance serve` (API + 1 worker) on a free port over a temporary database, queues a small region job
-so the worker simulates during the measurement, then: single-state margin requests from a thread pool
-(requests per second, p50 and p99 latency), and one batch request of many states (its wall time).
+Starts `balance serve` (API + 1 worker) on a free port over a temporary database and queues a 2000-trial
+dense region job, so that the worker simulates (at its default nice value) throughout the measurement.
+Then: single-state margin requests over keep-alive connections (requests per second, p50 and p99
+latency), and one batch request of many states (its wall time).
 """
 
 from __future__ import annotations
@@ -186,12 +187,8 @@ def bench_api(requests: int = 2000, connections: int = 8, batch_states: int = 10
             if with_job:
                 job = api.post(
                     "/api/v1/jobs",
-                    json={
-                        "kind": "region",
-                        "subject_id": subject_id,
-                        "strategy": "adaptive",
-                        "adaptive": {"rays": 8, "rounds": 2, "extra_rays": 0},
-                    },
+                    # Dense, 2000 trials: minutes of simulation, so it runs through both measurements.
+                    json={"kind": "region", "subject_id": subject_id, "strategy": "dense", "trials": 2000},
                 ).json()
                 time.sleep(3)  # let the worker start simulating
             api.post(f"/api/v1/regions/{region_id}/margins", json={"states": [[0.0, 0.0]]}).raise_for_status()

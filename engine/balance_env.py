@@ -267,16 +267,19 @@ class BatchedBalanceEnv:
         if log and self.coordination_log is not None:
             self.coordination_log.append((A.astype(np.float32), b.astype(np.float32), tau.astype(np.float32)))
         u = _excitations_for(self.coordinator, A, b, tau, ids, self.n_envs)
-        a = np.where(self.fresh[rows, None], u, self.activation[rows])
+        if self.fresh[rows].any():  # a first step after a reset: a = u
+            a = np.where(self.fresh[rows, None], u, self.activation[rows])
+            self.fresh[rows] = False
+        else:
+            a = self.activation[rows]
         force = state.force(a)
-        self.fresh[rows] = False
         self.desired_torque[rows] = tau
         self.muscle_torque[rows] = np.einsum("kij,kj->ki", moment, force)
         self.excitation[rows] = u
         self.force[rows] = force
         self.activation[rows] = activation_step(self.muscles, a, u, self.dt)
-        broken = ~np.isfinite(force).all(axis=1)
-        if broken.any():
+        if not np.isfinite(force).all():
+            broken = ~np.isfinite(force).all(axis=1)
             force[broken] = 0.0
             self._end(ids[broken], TERMINATION_REASONS.index("nonfinite"))
             self._park(ids[broken])

@@ -6,6 +6,7 @@ import argparse
 import json
 import logging
 import os
+import signal
 import sys
 
 from engine import cli as engine_cli
@@ -35,14 +36,23 @@ def cmd_serve(args: argparse.Namespace) -> int:
         print(note, flush=True)
     workers = spawn_workers(settings, settings.workers)
     print(f"{len(workers)} worker process(es); listening on http://{settings.host}:{settings.port}", flush=True)
+    # uvicorn shuts down on SIGTERM and then re-raises it with the handler it found; the default one would
+    # kill this process before the workers are stopped, so the handler found is one that unwinds instead.
+    signal.signal(signal.SIGTERM, _exit_on_signal)
     try:
         uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="info")
+    except SystemExit:
+        pass
     finally:
         for process in workers:
-            process.terminate()
+            process.terminate()  # SIGTERM: each worker stops its running job (re-queued) and exits
         for process in workers:
-            process.join(timeout=15)
+            process.join(timeout=30)
     return 0
+
+
+def _exit_on_signal(signum: int, _frame) -> None:
+    raise SystemExit(128 + signum)
 
 
 def cmd_worker(args: argparse.Namespace) -> int:

@@ -16,6 +16,7 @@ from fastapi.testclient import TestClient
 from service_fixtures import ROOT, migrated_database, new_key, settings_for
 
 from app.main import create_app
+from app.models import Job
 from engine.region.geometry import from_geojson
 from engine.region.margins import RegionMargin, state_margins
 
@@ -212,3 +213,53 @@ def test_train_job_registers_a_controller_that_evaluate_jobs_can_use(service):
     evaluated = wait_for(client, job["id"], lambda j: j["status"] not in ("queued", "running"), 180)
     assert evaluated["status"] == "succeeded", evaluated["error"]
     assert evaluated["result"]["evaluation"]["trials"] == 2
+
+
+def test_stopping_the_service_stops_its_workers_and_requeues_the_running_job(tmp_path):
+    import httpx
+
+    from app.bench import _free_port, _wait_healthy
+
+    settings = settings_for(tmp_path, port=_free_port())
+    db = migrated_database(settings)
+    key = new_key(db, "Clinic S", "s@example.org")
+    env = {
+        **os.environ,
+        "BALANCE_DATA_DIR": str(settings.data_dir),
+        "BALANCE_TRAINED_DIR": str(settings.trained_dir),
+        "BALANCE_POLL_SECONDS": "0.2",
+    }
+    log = (tmp_path / "serve.log").open("w")
+    serve = subprocess.Popen(
+        [sys.executable, "-m", "app.cli", "serve", "--workers", "1", "--port", str(settings.port)],
+        cwd=ROOT,
+        env=env,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
+    try:
+        base = f"http://127.0.0.1:{settings.port}"
+        _wait_healthy(base, serve)
+        with httpx.Client(base_url=base, headers={"X-API-Key": key}, timeout=30) as api:
+            job = api.post("/api/v1/jobs", json={"kind": "evaluate", "controller": "method1", "trials": 64}).json()
+            deadline = time.monotonic() + 120
+            while api.get(f"/api/v1/jobs/{job['id']}").json()["status"] != "running":
+                assert time.monotonic() < deadline, "the job never started"
+                time.sleep(0.2)
+        descendants = children_of(serve.pid)
+        descendants += [c for pid in descendants for c in children_of(pid)]
+        assert len(descendants) >= 2  # the worker and its job process
+        serve.send_signal(signal.SIGTERM)
+        assert serve.wait(timeout=60) == 0
+        deadline = time.monotonic() + 20
+        while any(alive(pid) for pid in descendants) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not any(alive(pid) for pid in descendants), "a worker or job process outlived the service"
+        with db.read() as session:
+            stored = session.get(Job, job["id"])
+            assert stored.status == "queued" and stored.attempts == 0 and "worker stopped" in stored.message
+    finally:
+        if serve.poll() is None:
+            os.killpg(serve.pid, signal.SIGKILL)
+        db.dispose()

@@ -145,6 +145,35 @@ def finish(
     return updated.rowcount == 1
 
 
+def release(db: Database, job_id: int, worker_id: str) -> bool:
+    """Put a job this worker holds back in the queue at once (the worker is shutting down), without counting
+    the interrupted run as an attempt; a cancel requested meanwhile makes it cancelled instead."""
+    now = utcnow()
+    held = and_(Job.id == job_id, Job.leased_by == worker_id, Job.status == "running")
+    with db.write() as session:
+        cancelled = session.execute(
+            update(Job)
+            .where(held, Job.cancel_requested.is_(True))
+            .values(status="cancelled", message="cancelled (worker stopped)", finished_at=now, updated_at=now)
+            .execution_options(synchronize_session=False)
+        ).rowcount
+        requeued = session.execute(
+            update(Job)
+            .where(held)
+            .values(
+                status="queued",
+                leased_by=None,
+                lease_until=None,
+                attempts=Job.attempts - 1,
+                message="re-queued: its worker stopped",
+                eta_s=None,
+                updated_at=now,
+            )
+            .execution_options(synchronize_session=False)
+        ).rowcount
+    return cancelled + requeued == 1
+
+
 def reap(db: Database, max_attempts: int) -> dict[str, int]:
     """Jobs whose lease expired (their worker died): cancel if asked, re-queue, or fail after max_attempts."""
     now = utcnow()

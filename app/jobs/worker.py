@@ -19,6 +19,7 @@ from app.jobs import queue
 from app.jobs.executor import Executor, LocalExecutor
 from app.jobs.results import store_outcome
 from app.models import Job
+from engine.processes import die_with_parent
 
 log = logging.getLogger("balance.worker")
 POLL_CHILD_S = 0.2
@@ -107,7 +108,9 @@ class Worker:
                 return
             if self.stopping:
                 handle.terminate()
-                return  # lease expires; the reaper re-queues the job
+                if queue.release(self.db, job.id, self.id):
+                    log.info("job %s re-queued: this worker is stopping", job.id)
+                return
             time.sleep(POLL_CHILD_S)
 
     def record(self, job: Job, status: str, produced: dict | None, error: str | None) -> None:
@@ -142,10 +145,15 @@ def run_worker(settings: Settings, max_jobs: int | None = None) -> None:
         worker.db.dispose()
 
 
+def _run_spawned_worker(settings: Settings) -> None:
+    die_with_parent()  # SIGTERM when `balance serve` ends, however it ends: no worker simulates for nobody
+    run_worker(settings)
+
+
 def spawn_workers(settings: Settings, count: int) -> list[mp.Process]:
     context = mp.get_context("spawn")
     processes = [
-        context.Process(target=run_worker, args=(settings,), name=f"balance-worker-{i}", daemon=False)
+        context.Process(target=_run_spawned_worker, args=(settings,), name=f"balance-worker-{i}", daemon=False)
         for i in range(count)
     ]
     for process in processes:

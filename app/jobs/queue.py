@@ -145,32 +145,36 @@ def finish(
     return updated.rowcount == 1
 
 
+def _set_where(session: Session, condition, **values) -> int:
+    """UPDATE jobs SET values WHERE condition; the number of rows changed."""
+    statement = update(Job).where(condition).values(**values).execution_options(synchronize_session=False)
+    return session.execute(statement).rowcount
+
+
+def _cancel_where(session: Session, condition, now, message: str) -> int:
+    """Jobs matching condition whose cancel was requested end as cancelled."""
+    asked = and_(condition, Job.cancel_requested.is_(True))
+    return _set_where(session, asked, status="cancelled", message=message, finished_at=now, updated_at=now)
+
+
+def _requeue_values(now, message: str) -> dict:
+    return {"status": "queued", "leased_by": None, "lease_until": None, "message": message, "updated_at": now}
+
+
 def release(db: Database, job_id: int, worker_id: str) -> bool:
     """Put a job this worker holds back in the queue at once (the worker is shutting down), without counting
     the interrupted run as an attempt; a cancel requested meanwhile makes it cancelled instead."""
     now = utcnow()
     held = and_(Job.id == job_id, Job.leased_by == worker_id, Job.status == "running")
     with db.write() as session:
-        cancelled = session.execute(
-            update(Job)
-            .where(held, Job.cancel_requested.is_(True))
-            .values(status="cancelled", message="cancelled (worker stopped)", finished_at=now, updated_at=now)
-            .execution_options(synchronize_session=False)
-        ).rowcount
-        requeued = session.execute(
-            update(Job)
-            .where(held)
-            .values(
-                status="queued",
-                leased_by=None,
-                lease_until=None,
-                attempts=Job.attempts - 1,
-                message="re-queued: its worker stopped",
-                eta_s=None,
-                updated_at=now,
-            )
-            .execution_options(synchronize_session=False)
-        ).rowcount
+        cancelled = _cancel_where(session, held, now, "cancelled (worker stopped)")
+        requeued = _set_where(
+            session,
+            held,
+            **_requeue_values(now, "re-queued: its worker stopped"),
+            attempts=Job.attempts - 1,
+            eta_s=None,
+        )
     return cancelled + requeued == 1
 
 
@@ -179,37 +183,20 @@ def reap(db: Database, max_attempts: int) -> dict[str, int]:
     now = utcnow()
     expired = and_(Job.status == "running", Job.lease_until < now)
     with db.write() as session:
-        cancelled = session.execute(
-            update(Job)
-            .where(expired, Job.cancel_requested.is_(True))
-            .values(status="cancelled", message="cancelled (worker lost)", finished_at=now, updated_at=now)
-            .execution_options(synchronize_session=False)
-        ).rowcount
-        failed = session.execute(
-            update(Job)
-            .where(expired, Job.attempts >= max_attempts)
-            .values(
-                status="failed",
-                error=f"worker lost (lease expired) on each of {max_attempts} attempts",
-                message="failed: lease expired",
-                finished_at=now,
-                updated_at=now,
-                lease_until=None,
-            )
-            .execution_options(synchronize_session=False)
-        ).rowcount
-        requeued = session.execute(
-            update(Job)
-            .where(expired)
-            .values(
-                status="queued",
-                leased_by=None,
-                lease_until=None,
-                message="re-queued: the worker running it stopped renewing its lease",
-                updated_at=now,
-            )
-            .execution_options(synchronize_session=False)
-        ).rowcount
+        cancelled = _cancel_where(session, expired, now, "cancelled (worker lost)")
+        failed = _set_where(
+            session,
+            and_(expired, Job.attempts >= max_attempts),
+            status="failed",
+            error=f"worker lost (lease expired) on each of {max_attempts} attempts",
+            message="failed: lease expired",
+            finished_at=now,
+            updated_at=now,
+            lease_until=None,
+        )
+        requeued = _set_where(
+            session, expired, **_requeue_values(now, "re-queued: the worker running it stopped renewing its lease")
+        )
     return {"cancelled": cancelled, "failed": failed, "requeued": requeued}
 
 

@@ -12,7 +12,7 @@ from shapely.geometry import box
 from engine.balance_env import TERMINATION_REASONS
 from engine.profiles import MuscleProfile
 from engine.region.adaptive import AdaptiveConfig
-from engine.region.geometry import alpha_shape, iou, zero_velocity_range
+from engine.region.geometry import alpha_shape, area_by_velocity_sign, iou, zero_velocity_range
 from engine.region.margins import RegionMargin, exact_signed_distance, margins_of_stability, trajectory_summary
 from engine.region.run import compute_region, write_region
 
@@ -38,6 +38,12 @@ def test_alpha_shape_keeps_separate_clusters_apart():
     assert shape.geom_type == "MultiPolygon"
     assert shape.area == pytest.approx(2 * 0.04, rel=1e-9)
     assert alpha_shape(np.array([[0.0, 0.0], [1.0, 1.0]])).is_empty
+
+
+def test_area_by_velocity_sign_of_an_offset_square():
+    square = box(-0.05, -0.1, 0.10, 0.3)  # x in [-0.05, 0.10] m, v in [-0.1, 0.3] m/s
+    split = area_by_velocity_sign(square)
+    assert split["v_positive"] == pytest.approx(0.15 * 0.3) and split["v_negative"] == pytest.approx(0.15 * 0.1)
 
 
 def test_iou_of_shifted_squares():

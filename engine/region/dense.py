@@ -9,7 +9,7 @@ import shapely
 from shapely.geometry.base import BaseGeometry
 
 from engine.episodes import TrialBatch
-from engine.region.geometry import ALPHA, alpha_shape, boundary_vertices, zero_velocity_range
+from engine.region.geometry import ALPHA, alpha_shape, area_by_velocity_sign, boundary_vertices, zero_velocity_range
 from engine.region.margins import HEEL_M, TOE_M
 
 INTERNAL_TRAJECTORIES = 100  # random internal successful trials whose trajectories join the BR
@@ -65,6 +65,8 @@ def regions_from_trials(trials: TrialBatch, omega: float, seed: int, alpha: floa
         "internal_success_rate": float(trials.success[inside_pbr].mean()) if n_inside else float("nan"),
         "pbr_zero_velocity": zero_velocity_range(pbr),
         "br_zero_velocity": zero_velocity_range(br),
+        "pbr_area_by_velocity_sign": area_by_velocity_sign(pbr),
+        "br_area_by_velocity_sign": area_by_velocity_sign(br),
         "pbr_boundary_trials": int(on_boundary.sum()),
         "br_internal_trials": len(chosen_internal),
         "br_points": len(trajectory_points),

@@ -11,7 +11,7 @@ import warnings
 import alphashape
 import numpy as np
 import shapely
-from shapely.geometry import LineString, MultiPolygon, Polygon, mapping, shape
+from shapely.geometry import LineString, MultiPolygon, Polygon, box, mapping, shape
 from shapely.geometry.base import BaseGeometry
 
 ALPHA = 15.0  # the paper's alpha, in the (x m, v m/s) plane
@@ -41,6 +41,13 @@ def zero_velocity_range(region: BaseGeometry, x_span: tuple[float, float] = (-1.
         return {"x_min_m": None, "x_max_m": None, "length_m": 0.0}
     lo, _, hi, _ = cut.bounds
     return {"x_min_m": float(lo), "x_max_m": float(hi), "length_m": float(cut.length)}
+
+
+def area_by_velocity_sign(region: BaseGeometry, bound: float = 100.0) -> dict:
+    """Area (m * m/s) of the region above (v > 0, moving forward) and below the zero-velocity line."""
+    above = region.intersection(box(-bound, 0.0, bound, bound)).area
+    below = region.intersection(box(-bound, -bound, bound, 0.0)).area
+    return {"v_positive": float(above), "v_negative": float(below)}
 
 
 def to_geojson(region: BaseGeometry) -> dict:

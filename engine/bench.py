@@ -21,8 +21,11 @@ def _one_thread() -> None:
     torch.set_num_threads(1)
 
 
-def raw_rollout_throughput(batch: int = 32, steps: int = 600, threads: int = 1, seed: int = 0) -> float:
-    """Open-loop physics steps/s of `mujoco.rollout` with random muscle tensions from upright."""
+def raw_rollout_throughput(batch: int = 128, steps: int = 600, threads: int = 1, seed: int = 0) -> float:
+    """Open-loop physics steps/s of `mujoco.rollout` with random muscle tensions from upright.
+
+    128 rollouts of 600 steps: about a second of stepping, long enough that one run's figure is not at the
+    mercy of a scheduler hiccup (32 rollouts read anywhere from 57k to 75k steps/s here)."""
     m = load_model()
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, m.key("upright").id)
@@ -69,12 +72,13 @@ def _worker(args: tuple[int, float, str, int]) -> float:
 
 
 def bench_sim(n_envs: int = 64, seconds: float = 5.0, coordinator: str = "mcn") -> dict:
-    # Best of three for both figures: this VM's timings vary by 10-20% from run to run.
+    # Best of three for every figure: this VM's timings vary by 10-20% from run to run.
     raw = max(raw_rollout_throughput(threads=1, seed=s) for s in range(3))
     one = max(closed_loop_throughput(n_envs, seconds, coordinator, seed=s) for s in range(3))
     ctx = mp.get_context("spawn")
     with ctx.Pool(2) as pool:
-        both = sum(pool.map(_worker, [(n_envs, seconds, coordinator, s) for s in range(2)]))
+        runs = [[(n_envs, seconds, coordinator, 2 * r + s) for s in range(2)] for r in range(3)]
+        both = max(sum(pool.map(_worker, pair)) for pair in runs)
     return {
         "raw_rollout_one_thread_steps_per_s": round(raw),
         "closed_loop_one_core_steps_per_s": round(one),
@@ -180,7 +184,7 @@ def bench_region(
     dense = compute_region(controller, trials, seed)
     dense_s = time.perf_counter() - start
     physics_steps = float(np.sum(dense["trials"].end_time)) * physics_hz()
-    raw_two = max(raw_rollout_throughput(batch=64, threads=2, seed=s) for s in range(2))
+    raw_two = max(raw_rollout_throughput(threads=2, seed=s) for s in range(2))
     if adaptive_from:
         adaptive = {"json": json.loads(Path(adaptive_from).read_text())}
         adaptive_s = adaptive["json"]["figures"]["wall_time_s"]

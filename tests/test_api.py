@@ -31,6 +31,14 @@ def auth(key: str) -> dict:
     return {"X-API-Key": key}
 
 
+def subject_with_square_region(client, db, headers) -> tuple[int, int]:
+    """A new subject of the caller's clinic and a square region of its own: (subject id, region id)."""
+    sid = client.post("/api/v1/subjects", json={"label": "x"}, headers=headers).json()["id"]
+    with db.read() as session:
+        clinic_id = session.get(Subject, sid).clinic_id
+    return sid, insert_square_region(db, clinic_id, sid)
+
+
 def counts(db) -> tuple[int, int, int]:
     with db.read() as session:
         return tuple(session.scalar(select(func.count()).select_from(t)) for t in (Subject, Profile, Job))
@@ -215,10 +223,7 @@ def test_job_validation(service):
 def test_margins_on_a_square_region_match_hand_computation(service):
     client, db, keys = service
     h = auth(keys["a"])
-    sid = client.post("/api/v1/subjects", json={"label": "x"}, headers=h).json()["id"]
-    with db.read() as session:
-        clinic_id = session.get(Subject, sid).clinic_id
-    region_id = insert_square_region(db, clinic_id, sid)
+    sid, region_id = subject_with_square_region(client, db, h)
     # Normalised square: x in [-0.05, 0.10], v / omega in [-0.1, 0.1].
     r = client.post(
         f"/api/v1/regions/{region_id}/margins", json={"states": [[0.0, 0.0], [0.2, 0.0], [0.0, 0.15]]}, headers=h
@@ -277,10 +282,7 @@ def test_margins_limits_and_validation(service):
 def test_compare_two_regions(service):
     client, db, keys = service
     h = auth(keys["a"])
-    sid = client.post("/api/v1/subjects", json={"label": "x"}, headers=h).json()["id"]
-    with db.read() as session:
-        clinic_id = session.get(Subject, sid).clinic_id
-    a = insert_square_region(db, clinic_id, sid)
+    _, a = subject_with_square_region(client, db, h)
     b = insert_square_region(db, None, None)
     result = client.get(f"/api/v1/regions/compare?a={a}&b={b}", headers=h).json()
     br = next(c for c in result["comparisons"] if c["polygon"] == "br")
@@ -445,10 +447,7 @@ def test_lookup_cache_expires_and_evicts():
 def test_cached_lookups_never_outlive_a_deleted_subject_or_a_revoked_key(service):
     client, db, keys = service
     h = auth(keys["a"])
-    sid = client.post("/api/v1/subjects", json={"label": "x"}, headers=h).json()["id"]
-    with db.read() as session:
-        clinic_id = session.get(Subject, sid).clinic_id
-    region_id = insert_square_region(db, clinic_id, sid)
+    sid, region_id = subject_with_square_region(client, db, h)
     url = f"/api/v1/regions/{region_id}/margins"
     assert client.post(url, json={"states": [[0.0, 0.0]]}, headers=h).status_code == 200  # now cached
     assert client.post(url, json={"states": [[0.0, 0.0]]}, headers=auth(keys["b"])).status_code == 404

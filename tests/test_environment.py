@@ -6,7 +6,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from scipy.optimize import lsq_linear
 
-from engine.balance_env import TERMINATION_REASONS, BatchedBalanceEnv
+from engine.balance_env import TERMINATION_REASONS, BatchedBalanceEnv, EnvConfig
 from engine.coordination import ExactCoordinator, coordination_objective
 from engine.gym_env import BalanceEnv
 from engine.rsi import InitialStateDistribution, initialise_state
@@ -169,3 +169,24 @@ def test_out_of_range_targets_are_clipped_to_the_joint_ranges():
             env.step(action)
     assert envs[0].target[0, envs[0].index.actuated_dofs] == pytest.approx(np.tile(np.clip(wild[0], low, high), 2))
     assert np.array_equal(envs[0].qpos, envs[1].qpos)
+
+
+def test_a_non_finite_copy_ends_alone_and_never_reaches_the_others():
+    """A NaN in one copy (here its pelvis x velocity) would spread to every copy of the world in mj_step2
+    (without the parking, all three end non-finite); the environment ends that copy alone, and the
+    others move exactly as they do without it."""
+    initial = np.array([[0.09, 0.0], [0.05, 0.1], [0.12, -0.2]])
+    target = np.tile(EnvConfig().target_posture, (3, 1))
+    clean, poisoned = BatchedBalanceEnv(3, seed=0), BatchedBalanceEnv(3, seed=0)
+    for env in (clean, poisoned):
+        env.reset(initial_ankle=initial)
+    poisoned.views.qvel[1, 0] = np.nan
+    poisoned.qvel[1, 0] = np.nan
+    for _ in range(5):
+        clean.step(target)
+        poisoned.step(target)
+    assert TERMINATION_REASONS[poisoned.reason[1]] == "nonfinite" and not poisoned.alive[1]
+    assert np.isfinite(poisoned.views.qpos).all() and np.isfinite(poisoned.views.qvel).all()
+    for i in (0, 2):
+        assert poisoned.alive[i] == clean.alive[i]
+        assert np.array_equal(poisoned.qpos[i], clean.qpos[i])

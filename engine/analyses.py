@@ -21,6 +21,7 @@ from plotly.subplots import make_subplots
 from engine.episodes import TrialBatch, TrialRunner, settle_time
 from engine.evaluate import sample_initial_states, summarise, test_distribution
 from engine.model.compiled import MUSCLE_NAMES, SIDES
+from engine.region.figure import trajectory_traces
 from engine.rsi import InitialStateDistribution
 
 PAPER_TABLE_2 = {  # mean, SD; degrees and metres
@@ -126,20 +127,8 @@ def lean_figure(trials: TrialBatch, title: str) -> go.Figure:
             "activations (mean)",
         ),
     )
-    for k, t in enumerate(trials.trajectories or []):
-        fig.add_trace(
-            go.Scattergl(
-                x=t[:, 1],
-                y=t[:, 2],
-                mode="lines",
-                line={"width": 1, "color": "lightsteelblue"},
-                showlegend=k == 0,
-                name="trajectory",
-                legendgroup="t",
-            ),
-            1,
-            1,
-        )
+    for trace in trajectory_traces(trials.trajectories or [], name="trajectory"):
+        fig.add_trace(trace, 1, 1)
     fig.add_trace(
         go.Scatter(
             x=trials.initial_com[:, 0],

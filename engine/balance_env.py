@@ -104,9 +104,8 @@ class BatchedBalanceEnv:
         self.views: WorldViews = world_views(self.model, self.world, self.data)
         """Environment i's rows of the world's MjData (live: they move on after the environment ends)."""
         self._scratch = mujoco.MjData(self.model)
-        gather, nonzero = mass_matrix_gather(self.model)
-        self._mass_gather = np.where(nonzero > 0, gather, self.model.nM)  # zeros read the padding column
-        self._padded_M = np.zeros((n_envs, self.model.nM + 1))
+        self._mass_gather = mass_matrix_gather(self.model)
+        self._padded_M = np.zeros((n_envs, self.model.nM + 1))  # MjData.M rows and the gather's zero
         self._park_qpos = self.model.key("upright").qpos.copy()
         self._foot_rows = np.array(self.index.foot_bodies) - 1  # rows of views.xpos
         self.n_envs = n_envs

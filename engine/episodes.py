@@ -24,7 +24,7 @@ successes of each method), so the threshold sits just above it; at 5 cm/s a fail
 a 2-s window before it fell."""
 REST_DISTANCE = 0.02
 """m: the early exit at rest also needs the COM within this of where the controller comes to rest from the
-target posture. Successes end within 7 mm of it (1st-99th percentile, method 1); a trial that hovered
+target posture. Successes end within 1 cm of it (1st-99th percentile over 300 method-1 trials); one that hovered
 slowly 5 cm behind it for 2 s, then fell, is why the position counts too."""
 REST_PROBE_ANKLE = 0.09745
 """rad: the ankle angle of the target posture's trial (zero velocity), whose resting COM x anchors the

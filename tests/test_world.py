@@ -31,10 +31,10 @@ def test_copies_in_one_world_move_as_separate_simulations(rng):
         assert views.qvel[i] == pytest.approx(d.qvel, abs=1e-8)
         assert views.sensordata[i] == pytest.approx(d.sensordata, abs=1e-8)
         assert views.ten_J[i] == pytest.approx(d.ten_J, abs=1e-10)
-        gather, nonzero = mass_matrix_gather(single)
+        gather = mass_matrix_gather(single)
         dense = np.zeros((single.nv, single.nv))
         mujoco.mj_fullM(single, d, dense)
-        assert views.M[i][gather] * nonzero == pytest.approx(dense, abs=1e-10)
+        assert np.append(views.M[i], 0.0)[gather] == pytest.approx(dense, abs=1e-10)
         assert views.xpos[i] == pytest.approx(d.xpos[1:], abs=1e-10)
 
 

@@ -101,13 +101,12 @@ def _check_layout(single: mujoco.MjModel, world: mujoco.MjModel, n: int) -> None
         raise ValueError("world arrays are not the single model's, stacked copy after copy")
 
 
-def mass_matrix_gather(single: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
-    """Indices (nv, nv) into MjData.M and a mask of the non-zero entries: `M[..., gather] * nonzero` is the
-    dense mass matrix that mj_fullM writes (entries between separate branches, e.g. the two legs, are zero)."""
+def mass_matrix_gather(single: mujoco.MjModel) -> np.ndarray:
+    """Indices (nv, nv) into MjData.M with one zero appended (index nM): `padded_M[..., gather]` is the dense
+    mass matrix that mj_fullM writes; entries between separate branches (the two legs) read the zero."""
     probe = mujoco.MjData(single)
     probe.M[:] = np.arange(single.nM) + 1.0
     dense = np.zeros((single.nv, single.nv))
     mujoco.mj_fullM(single, probe, dense)
     gather = np.rint(dense).astype(int) - 1
-    nonzero = gather >= 0
-    return np.where(nonzero, gather, 0), nonzero.astype(float)
+    return np.where(gather >= 0, gather, single.nM)

@@ -55,6 +55,23 @@ def reference_lines(
     return lines
 
 
+def trajectory_traces(trajectories: list[np.ndarray], name: str = "trajectories") -> list[go.Scattergl]:
+    """COM trajectories (arrays with columns time, x, v, ...) as thin lines in the (x, v) plane, one legend
+    entry for all of them."""
+    return [
+        go.Scattergl(
+            x=t[:, 1],
+            y=t[:, 2],
+            mode="lines",
+            line={"width": 1, "color": "lightsteelblue"},
+            name=name,
+            showlegend=k == 0,
+            legendgroup=name,
+        )
+        for k, t in enumerate(trajectories)
+    ]
+
+
 def region_figure(
     initial_com: np.ndarray,
     success: np.ndarray,
@@ -104,20 +121,8 @@ def region_figure(
         fig.add_trace(
             go.Scatter(x=ax, y=ay, mode="lines", name="adaptive region", line={"color": "darkorange", "width": 2}), 1, 1
         )
-    for k, t in enumerate(trajectories):
-        fig.add_trace(
-            go.Scattergl(
-                x=t[:, 1],
-                y=t[:, 2],
-                mode="lines",
-                line={"width": 1, "color": "lightsteelblue"},
-                name="trajectories",
-                showlegend=k == 0,
-                legendgroup="traj",
-            ),
-            1,
-            2,
-        )
+    for trace in trajectory_traces(trajectories):
+        fig.add_trace(trace, 1, 2)
     bx, by = outline(br)
     fig.add_trace(go.Scatter(x=bx, y=by, mode="lines", name="BR", line={"color": "crimson", "width": 2}), 1, 2)
     fig.update_xaxes(title_text="COM x relative to the ankle (m)", range=[lo, hi])

@@ -24,10 +24,10 @@ import numpy as np
 from engine.coordination import Coordinator, ExactCoordinator
 from engine.model.compiled import ModelIndex, load_model, model_index, tendon_jacobian_scatter
 from engine.model.world import WorldViews, load_world, mass_matrix_gather, world_views
-from engine.muscles import MuscleParameters, MuscleState, activation_step, muscle_state
-from engine.pd import stable_pd_torques
+from engine.muscles import MuscleParameters
 from engine.rewards import RewardConfig, reward_terms
 from engine.rsi import InitialStateDistribution, initialise_state
+from engine.step_kernels import apply_excitations, coordination_terms
 
 TERMINATION_REASONS = ("none", "fall", "slide", "lift", "nonfinite", "time_limit", "settled")
 """Why an episode ended. `settled` is only used by trial runners that stop a trial early once it has come
@@ -143,6 +143,11 @@ class BatchedBalanceEnv:
         self.activation = np.zeros((n, nt))
         self.excitation = np.zeros((n, nt))
         self.force = np.zeros((n, nt))
+        self.gain = np.zeros((n, nt))  # dF/da (Eq. 5)
+        self.passive = np.zeros((n, nt))  # F(0)
+        self.moment = np.zeros((n, 6, nt))  # J_M^T on the actuated dofs
+        self.A = np.zeros((n, 6, nt))
+        self.b = np.zeros((n, 6))
         self.desired_torque = np.zeros((n, 6))
         self.muscle_torque = np.zeros((n, 6))
         self.fresh = np.ones(n, dtype=bool)  # first physics step after reset: activation := excitation
@@ -248,47 +253,76 @@ class BatchedBalanceEnv:
 
     def _physics_step(self, ids: np.ndarray, log: bool = False) -> None:
         rows = slice(None) if ids.size == self.n_envs else ids  # plain views in the usual all-live case
-        state, moment = self.muscle_matrices(rows)
-        A = moment * state.gain[:, None, :]
-        b = np.einsum("kij,kj->ki", moment, state.passive)
-        tau = stable_pd_torques(
-            self.mass[rows],
-            self.bias[rows],
-            self.constraint[rows],
-            self.qpos[rows],
-            self.qvel[rows],
-            self.target[rows],
-            self._kp,
-            self._kv,
-            self.dt,
-        )
-        tau = tau[:, self.index.actuated_dofs]
+        A, b, tau = self._coordination_terms(ids)
         if log and self.coordination_log is not None:
             self.coordination_log.append((A.astype(np.float32), b.astype(np.float32), tau.astype(np.float32)))
         u = _excitations_for(self.coordinator, A, b, tau, ids, self.n_envs)
-        if self.fresh[rows].any():  # a first step after a reset: a = u
-            a = np.where(self.fresh[rows, None], u, self.activation[rows])
-            self.fresh[rows] = False
-        else:
-            a = self.activation[rows]
-        force = state.force(a)
-        self.desired_torque[rows] = tau
-        self.muscle_torque[rows] = np.einsum("kij,kj->ki", moment, force)
-        self.excitation[rows] = u
-        self.force[rows] = force
-        self.activation[rows] = activation_step(self.muscles, a, u, self.dt)
-        if not np.isfinite(force).all():
-            broken = ~np.isfinite(force).all(axis=1)
-            force[broken] = 0.0
-            self._end(ids[broken], TERMINATION_REASONS.index("nonfinite"))
-            self._park(ids[broken])
-            ids, force = ids[~broken], force[~broken]
+        broken = apply_excitations(
+            ids,
+            np.ascontiguousarray(u, dtype=float),
+            self.fresh,
+            self.gain,
+            self.passive,
+            self.moment,
+            self.muscles.packed,
+            self.dt,
+            self.activation,
+            self.excitation,
+            self.force,
+            self.muscle_torque,
+        )
+        if broken:
+            bad = ~np.isfinite(self.force[ids]).all(axis=1)
+            self.force[ids[bad]] = 0.0
+            self._end(ids[bad], TERMINATION_REASONS.index("nonfinite"))
+            self._park(ids[bad])
+            ids = ids[~bad]
             rows = ids
-        self.views.ctrl[rows] = force
+        self.views.ctrl[rows] = self.force[rows]
         mujoco.mj_step2(self.world, self.data)
         mujoco.mj_step1(self.world, self.data)
         self._read(ids)
         self.sim_time[rows] += self.dt
+
+    def _coordination_terms(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Fill the Eq. 5-6 and stable-PD rows of environments `ids`; returns their A (k, 6, 18), b and
+        tau (k, 6): views of the batch arrays when every environment is in `ids`, copies otherwise."""
+        ix = self.index
+        coordination_terms(
+            ids,
+            self.sensors,
+            ix.sensor_length.start,
+            ix.sensor_velocity.start,
+            self.ten_J,
+            self._moment_entries,
+            self._moment_slots,
+            self.mass,
+            self.bias,
+            self.constraint,
+            self.qpos,
+            self.qvel,
+            self.target,
+            self._kp,
+            self._kv,
+            self.dt,
+            ix.actuated_dofs,
+            self.muscles.packed,
+            self.gain,
+            self.passive,
+            self.moment,
+            self.A,
+            self.b,
+            self.desired_torque,
+        )
+        if ids.size == self.n_envs:
+            return self.A, self.b, self.desired_torque
+        return self.A[ids], self.b[ids], self.desired_torque[ids]
+
+    def coordination_terms(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Eq. 6's A = J_M^T dF/da (k, 6, 18) and b = J_M^T F(0) (k, 6) on the actuated dofs, and the
+        stable-PD desired torques tau (k, 6), for environments `ids` in their current state (copies)."""
+        ids = np.asarray(ids, dtype=np.int64)
+        return tuple(x.copy() for x in self._coordination_terms(ids))  # type: ignore[return-value]
 
     def _park(self, ids: np.ndarray) -> None:
         """Put non-finite copies back at the upright pose at rest, so that nothing non-finite reaches the
@@ -296,19 +330,6 @@ class BatchedBalanceEnv:
         v = self.views
         v.qpos[ids], v.qvel[ids], v.qacc_warmstart[ids], v.ctrl[ids] = self._park_qpos, 0.0, 0.0, 0.0
         mujoco.mj_step1(self.world, self.data)
-
-    def muscle_matrices(self, ids: np.ndarray | slice) -> tuple[MuscleState, np.ndarray]:
-        """Eq. 5 terms per muscle and the joint-space moment matrix J_M^T = -dL/dq^T on the actuated dofs.
-
-        Returns the MuscleState (gain dF/da and passive F(0), (k, 18)) and the moment matrix (k, 6, 18), so
-        that Eq. 6 is A = moment * gain (J_M^T dF/da) and b = moment @ passive (J_M^T F(0)).
-        """
-        ix = self.index
-        state = muscle_state(self.muscles, self.sensors[ids, ix.sensor_length], self.sensors[ids, ix.sensor_velocity])
-        ten_J = self.ten_J[ids]
-        moment = np.zeros((ten_J.shape[0], ix.actuated_dofs.size * ix.n_muscles))
-        moment[:, self._moment_slots] = -ten_J[:, self._moment_entries]
-        return state, moment.reshape(-1, ix.actuated_dofs.size, ix.n_muscles)
 
     def _read(self, ids: np.ndarray) -> None:
         """Copy the world's results for environments `ids` into the batch arrays."""

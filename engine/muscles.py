@@ -1,6 +1,8 @@
-"""Rigid-tendon Hill muscles (Eq. 1) and activation dynamics (Eqs. 2-3), vectorised over muscles and envs.
+"""Rigid-tendon Hill muscles (Eq. 1) and activation dynamics (Eqs. 2-3).
 
-Shapes: every array is (..., n_muscles); a batch of N environments uses (N, 18).
+Every curve and update is written once, for one muscle, and compiled with numba: the environment's fused
+physics-step kernel (engine.step_kernels) calls the scalar forms, and the array functions here (any shape
+(..., n_muscles); a batch of N environments uses (N, 18)) are their vectorised builds.
 
 Curves (normalised; fibre length l in optimal lengths, fibre velocity v in vmax optimal lengths per second,
 positive when lengthening). They are chosen to keep the features that the .osim's Millard curves name:
@@ -14,13 +16,17 @@ positive when lengthening). They are chosen to keep the features that the .osim'
 - Passive force-length: exponential, zero at l = 1, one at l = 1.7 (strain 0.7), slope 2.86 there.
 Pennation: constant-thickness, l_f sin(alpha) = l_opt sin(alpha_0), so with a rigid tendon
 l_f = sqrt((L_mtu - l_slack)^2 + (l_opt sin alpha_0)^2) and cos(alpha) = (L_mtu - l_slack) / l_f.
+A non-finite length or velocity gives a non-finite force (the environment ends such a trial).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
+from numba import njit, vectorize
 
 from engine.model.compiled import MUSCLE_NAMES, SIDES
 from engine.model.tables import load_tables
@@ -28,6 +34,19 @@ from engine.model.tables import load_tables
 FL_MIN, FL_TRANSITION, FL_SHALLOW_SLOPE, FL_MAX = 0.4441, 0.73, 0.8616, 1.8123
 FV_CURVATURE, FV_ECCENTRIC_MAX, FV_ECCENTRIC_SCALE = 0.25, 1.4, 0.08
 FP_STRAIN_AT_ONE, FP_SHAPE = 0.7, 1.6
+_FL_KNEE = 1.0 - 0.5 * FL_SHALLOW_SLOPE * (1.0 - FL_TRANSITION)  # the curve's value at the transition length
+_FP_NORM = math.expm1(FP_SHAPE)
+
+PACKED_ROWS = (
+    "max_force",
+    "optimal_length",
+    "tendon_slack",
+    "pennation_height",
+    "max_velocity",
+    "tau_act",
+    "tau_deact",
+)
+"""Rows of `MuscleParameters.packed`, the (7, n_muscles) array the compiled kernels read."""
 
 
 @dataclass(frozen=True)
@@ -73,27 +92,78 @@ class MuscleParameters:
             tau_deact=self.tau_deact * np.asarray(tau_deact_scale, dtype=float),
         )
 
-
-def active_force_length(l: np.ndarray) -> np.ndarray:
-    peak_knee = 1.0 - 0.5 * FL_SHALLOW_SLOPE * (1.0 - FL_TRANSITION)
-    steep = peak_knee * (l - FL_MIN) / (FL_TRANSITION - FL_MIN)
-    shallow = 1.0 - 0.5 * FL_SHALLOW_SLOPE / (1.0 - FL_TRANSITION) * (1.0 - l) ** 2
-    descending = 1.0 - ((l - 1.0) / (FL_MAX - 1.0)) ** 2
-    out = np.where(l < FL_TRANSITION, steep, np.where(l < 1.0, shallow, descending))
-    return np.where((l > FL_MIN) & (l < FL_MAX), out, 0.0)
-
-
-def force_velocity(v: np.ndarray) -> np.ndarray:
-    v = np.maximum(v, -1.0)
-    shortening = (1.0 + v) / (1.0 - v / FV_CURVATURE)
-    vp = np.maximum(v, 0.0)
-    lengthening = 1.0 + (FV_ECCENTRIC_MAX - 1.0) * vp / (vp + FV_ECCENTRIC_SCALE)
-    return np.where(v < 0.0, shortening, lengthening)
+    @cached_property
+    def packed(self) -> np.ndarray:
+        """(7, n_muscles) float64, rows as PACKED_ROWS; pennation_height = l_opt sin(alpha_0), the fibre's
+        constant thickness."""
+        height = self.optimal_length * np.sin(self.pennation_optimal)
+        rows = [self.max_force, self.optimal_length, self.tendon_slack, height, self.max_velocity]
+        return np.ascontiguousarray(np.stack([*rows, self.tau_act, self.tau_deact]), dtype=float)
 
 
-def passive_force_length(l: np.ndarray) -> np.ndarray:
-    strain = np.maximum(l - 1.0, 0.0)
-    return np.expm1(FP_SHAPE * strain / FP_STRAIN_AT_ONE) / np.expm1(FP_SHAPE)
+# ----------------------------------------------------------------------------------- one muscle
+def _active_force_length(l: float) -> float:
+    if not FL_MIN < l < FL_MAX:
+        return 0.0
+    if l < FL_TRANSITION:
+        return _FL_KNEE * (l - FL_MIN) / (FL_TRANSITION - FL_MIN)
+    if l < 1.0:
+        return 1.0 - 0.5 * FL_SHALLOW_SLOPE / (1.0 - FL_TRANSITION) * (1.0 - l) ** 2
+    return 1.0 - ((l - 1.0) / (FL_MAX - 1.0)) ** 2
+
+
+def _force_velocity(v: float) -> float:
+    if v < 0.0:
+        v = max(v, -1.0)
+        return (1.0 + v) / (1.0 - v / FV_CURVATURE)
+    return 1.0 + (FV_ECCENTRIC_MAX - 1.0) * v / (v + FV_ECCENTRIC_SCALE)
+
+
+def _passive_force_length(l: float) -> float:
+    if l <= 1.0:
+        return 0.0
+    return math.expm1(FP_SHAPE * (l - 1.0) / FP_STRAIN_AT_ONE) / _FP_NORM
+
+
+def _next_activation(activation: float, excitation: float, tau_act: float, tau_deact: float, dt: float) -> float:
+    """Eqs. 2-3 over one step, exact for the step's time constant (stable for any dt), clamped to [0, 1]."""
+    u = min(max(excitation, 0.0), 1.0)
+    a = min(max(activation, 0.0), 1.0)
+    tau = tau_act * (0.5 + 1.5 * a) if u > a else tau_deact / (0.5 + 1.5 * a)
+    return min(max(a + (u - a) * -math.expm1(-dt / tau), 0.0), 1.0)
+
+
+active_force_length_one = njit(cache=True, nogil=True)(_active_force_length)
+force_velocity_one = njit(cache=True, nogil=True)(_force_velocity)
+passive_force_length_one = njit(cache=True, nogil=True)(_passive_force_length)
+next_activation_one = njit(cache=True, nogil=True)(_next_activation)
+
+
+@njit(cache=True, nogil=True)
+def fiber_terms_one(length: float, velocity: float, params: np.ndarray, j: int) -> tuple:
+    """Muscle j's Eq. 1 split into dF/da and F(0), with its normalised fibre length and velocity and
+    cos(pennation), from its tendon length (m) and speed (m/s); params is MuscleParameters.packed."""
+    along = length - params[2, j]
+    fiber = math.sqrt(along * along + params[3, j] * params[3, j])
+    cos_alpha = along / fiber
+    if cos_alpha < 0.0:
+        cos_alpha = 0.0
+    elif cos_alpha > 1.0:
+        cos_alpha = 1.0
+    l_norm = fiber / params[1, j]
+    v_norm = velocity * cos_alpha / (params[1, j] * params[4, j])
+    scale = params[0, j] * cos_alpha
+    gain = scale * active_force_length_one(l_norm) * force_velocity_one(v_norm)
+    return gain, scale * passive_force_length_one(l_norm), l_norm, v_norm, cos_alpha
+
+
+# ----------------------------------------------------------------------------------- arrays
+active_force_length = vectorize(["float64(float64)"], cache=True)(_active_force_length)
+force_velocity = vectorize(["float64(float64)"], cache=True)(_force_velocity)
+passive_force_length = vectorize(["float64(float64)"], cache=True)(_passive_force_length)
+_next_activation_array = vectorize(["float64(float64, float64, float64, float64, float64)"], cache=True)(
+    _next_activation
+)
 
 
 @dataclass(frozen=True)
@@ -110,28 +180,24 @@ class MuscleState:
         return self.gain * activation + self.passive
 
 
+@njit(cache=True, nogil=True)
+def _fiber_terms_rows(length: np.ndarray, velocity: np.ndarray, params: np.ndarray, out: np.ndarray) -> None:
+    for i in range(length.shape[0]):
+        for j in range(length.shape[1]):
+            out[:, i, j] = fiber_terms_one(length[i, j], velocity[i, j], params, j)
+
+
 def muscle_state(p: MuscleParameters, mtu_length: np.ndarray, mtu_velocity: np.ndarray) -> MuscleState:
     """Eq. 1 split into its activation-proportional and passive parts, from tendon length and speed."""
-    along = mtu_length - p.tendon_slack
-    height = p.optimal_length * np.sin(p.pennation_optimal)
-    fiber = np.sqrt(along**2 + height**2)
-    cos_alpha = np.clip(along / fiber, 0.0, 1.0)
-    l_norm = fiber / p.optimal_length
-    v_norm = mtu_velocity * cos_alpha / (p.optimal_length * p.max_velocity)
-    scale = p.max_force * cos_alpha
-    return MuscleState(
-        gain=scale * active_force_length(l_norm) * force_velocity(v_norm),
-        passive=scale * passive_force_length(l_norm),
-        fiber_length=l_norm,
-        fiber_velocity=v_norm,
-        cos_pennation=cos_alpha,
-    )
+    length, velocity = np.broadcast_arrays(np.asarray(mtu_length, dtype=float), np.asarray(mtu_velocity, dtype=float))
+    shape = length.shape
+    n = p.max_force.size
+    out = np.empty((5, length.size // n, n))
+    _fiber_terms_rows(length.reshape(-1, n), velocity.reshape(-1, n), p.packed, out)
+    gain, passive, l_norm, v_norm, cos_alpha = (part.reshape(shape) for part in out)
+    return MuscleState(gain=gain, passive=passive, fiber_length=l_norm, fiber_velocity=v_norm, cos_pennation=cos_alpha)
 
 
 def activation_step(p: MuscleParameters, activation: np.ndarray, excitation: np.ndarray, dt: float) -> np.ndarray:
-    """Eqs. 2-3 over one step, exact for the step's time constant (stable for any dt), clamped to [0, 1]."""
-    u = np.clip(excitation, 0.0, 1.0)
-    a = np.clip(activation, 0.0, 1.0)
-    rising = u > a
-    tau = np.where(rising, p.tau_act * (0.5 + 1.5 * a), p.tau_deact / (0.5 + 1.5 * a))
-    return np.clip(a + (u - a) * -np.expm1(-dt / tau), 0.0, 1.0)
+    """Eqs. 2-3 over one step for every muscle (see `_next_activation`)."""
+    return _next_activation_array(activation, excitation, p.tau_act, p.tau_deact, dt)

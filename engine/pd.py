@@ -1,8 +1,61 @@
-"""Stable PD control (Tan, Liu and Turk 2011) in the form MASS uses, batched over environments."""
+"""Stable PD control (Tan, Liu and Turk 2011) in the form MASS uses, compiled with numba.
+
+`stable_pd_one` serves one environment inside the fused physics-step kernel (engine.step_kernels);
+`stable_pd_torques` is its batched form.
+"""
 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def stable_pd_one(
+    mass_matrix: np.ndarray,
+    bias: np.ndarray,
+    constraint: np.ndarray,
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+    target: np.ndarray,
+    kp: np.ndarray,
+    kv: np.ndarray,
+    dt: float,
+    out: np.ndarray,
+) -> None:
+    """Desired generalised forces (nv,) of one environment into `out`; arguments as `stable_pd_torques`
+    without the batch axis. M + dt Kv is symmetric positive definite: solved by Cholesky."""
+    nv = qvel.shape[0]
+    lhs = mass_matrix.copy()
+    rhs = np.empty(nv)
+    for k in range(nv):
+        lhs[k, k] += dt * kv[k]
+        out[k] = -kp[k] * (qpos[k] + dt * qvel[k] - target[k]) - kv[k] * qvel[k]  # p + d
+        rhs[k] = out[k] - bias[k] + constraint[k]
+    for k in range(nv):  # lhs := its lower Cholesky factor, in place
+        for c in range(k):
+            lhs[k, k] -= lhs[k, c] * lhs[k, c]
+        lhs[k, k] = np.sqrt(lhs[k, k])
+        for r in range(k + 1, nv):
+            for c in range(k):
+                lhs[r, k] -= lhs[r, c] * lhs[k, c]
+            lhs[r, k] /= lhs[k, k]
+    for k in range(nv):  # forward, then back substitution: rhs := qacc
+        for c in range(k):
+            rhs[k] -= lhs[k, c] * rhs[c]
+        rhs[k] /= lhs[k, k]
+    for k in range(nv - 1, -1, -1):
+        for r in range(k + 1, nv):
+            rhs[k] -= lhs[r, k] * rhs[r]
+        rhs[k] /= lhs[k, k]
+    for k in range(nv):
+        out[k] -= dt * kv[k] * rhs[k]
+
+
+@njit(cache=True, nogil=True)
+def _stable_pd_rows(mass_matrix, bias, constraint, qpos, qvel, target, kp, kv, dt, out):
+    for i in range(qvel.shape[0]):
+        stable_pd_one(mass_matrix[i], bias[i], constraint[i], qpos[i], qvel[i], target[i], kp, kv, dt, out[i])
 
 
 def stable_pd_torques(
@@ -23,9 +76,7 @@ def stable_pd_torques(
     mass_matrix (N, nv, nv); bias, constraint, qpos, qvel, target (N, nv) in dof space; kp, kv (nv,),
     zero on unactuated dofs.
     """
-    p = -kp * (qpos + dt * qvel - target)
-    d = -kv * qvel
-    lhs = mass_matrix.copy()
-    lhs[..., np.arange(kv.size), np.arange(kv.size)] += dt * kv
-    qacc = np.linalg.solve(lhs, (p + d - bias + constraint)[..., None])[..., 0]
-    return p + d - dt * kv * qacc
+    args = [np.ascontiguousarray(x, dtype=float) for x in (mass_matrix, bias, constraint, qpos, qvel, target, kp, kv)]
+    out = np.empty_like(args[1])
+    _stable_pd_rows(*args[:8], float(dt), out)
+    return out

@@ -9,6 +9,7 @@ from scipy.optimize import lsq_linear
 from engine.balance_env import TERMINATION_REASONS, BatchedBalanceEnv, EnvConfig
 from engine.coordination import ExactCoordinator, coordination_objective
 from engine.gym_env import BalanceEnv
+from engine.muscles import muscle_state
 from engine.rsi import InitialStateDistribution, initialise_state
 
 
@@ -16,9 +17,9 @@ def test_eq5_6_matrices_match_finite_differences_of_simulated_torques():
     env = BatchedBalanceEnv(1, seed=0)
     env.reset(initial_ankle=np.array([[0.08, -0.2]]))
     env.step(np.array([[0.05, -0.1, 0.1]]))
-    state, moment = env.muscle_matrices(np.array([0]))
-    A = moment * state.gain[:, None, :]
-    b = np.einsum("kij,kj->ki", moment, state.passive)
+    A, b, _ = env.coordination_terms(np.array([0]))
+    ix = env.index
+    state = muscle_state(env.muscles, env.sensors[:, ix.sensor_length], env.sensors[:, ix.sensor_velocity])
     m, d = env.model, env.biped_data(0)
     probe = mujoco.MjData(m)
 

@@ -135,7 +135,6 @@ class BatchedBalanceEnv:
         n = n_envs
         self.sensors = np.zeros((n, self.model.nsensordata))
         self.ten_J = np.zeros((n, scatter.size))
-        self.mass = np.zeros((n, nv, nv))
         self.bias = np.zeros((n, nv))
         self.constraint = np.zeros((n, nv))
         self.qpos = np.zeros((n, self.model.nq))
@@ -296,7 +295,8 @@ class BatchedBalanceEnv:
             self.ten_J,
             self._moment_entries,
             self._moment_slots,
-            self.mass,
+            self._padded_M,
+            self._mass_gather,
             self.bias,
             self.constraint,
             self.qpos,
@@ -339,7 +339,6 @@ class BatchedBalanceEnv:
         self.sensors[ids] = v.sensordata[ids]
         self.ten_J[ids] = v.ten_J[ids]
         self._padded_M[ids, :-1] = v.M[ids]
-        self.mass[ids] = self._padded_M[ids][:, self._mass_gather]
         self.bias[ids] = v.qfrc_bias[ids]
         self.constraint[ids] = v.qfrc_constraint[ids]
         self.qpos[ids] = v.qpos[ids]

@@ -9,6 +9,7 @@ from __future__ import annotations
 import multiprocessing as mp
 from collections.abc import Callable
 from dataclasses import dataclass
+from multiprocessing.sharedctypes import Synchronized
 
 import numpy as np
 
@@ -26,6 +27,8 @@ REST_DISTANCE = 0.02
 """m: the early exit at rest also needs the COM within this of where the controller comes to rest from the
 target posture. Successes end within 1 cm of it (1st-99th percentile over 300 method-1 trials); one that hovered
 slowly 5 cm behind it for 2 s, then fell, is why the position counts too."""
+PROGRESS_POLL_S = 0.5
+"""s between progress reports of a parallel run."""
 REST_PROBE_ANKLE = 0.09745
 """rad: the ankle angle of the target posture's trial (zero velocity), whose resting COM x anchors the
 early exit and the adaptive search's rays: the mean initial ankle angle of every method."""
@@ -104,12 +107,14 @@ def run_trials(
     seed: int = 0,
     rest_exit: RestExit | None = None,
     full_history: bool = False,
+    on_trials_ended: Callable[[int], None] | None = None,
 ) -> TrialBatch:
     """Run one episode per row of initial_ankle (K, 2) with the controller on one batched environment.
 
     The batch stays full: an environment whose trial ends starts the next waiting trial at once, so the
     per-step cost of the batch is not spent on a few long trials at the end of each group.
     rest_exit: end trials early at rest (see RestExit); None runs every trial to the end.
+    on_trials_ended(k) is called whenever k more trials have ended (progress).
     """
     initial_ankle = np.asarray(initial_ankle, dtype=float).reshape(-1, 2)
     K = len(initial_ankle)
@@ -175,6 +180,8 @@ def run_trials(
         trial_of[ended] = -1
         if ended.size:
             obs = start(ended)
+            if on_trials_ended is not None:
+                on_trials_ended(int(ended.size))
     trajectories = [np.array(r) for r in rows]
     settle = np.array([settle_time(t[:, 0], t[:, 2]) for t in trajectories])
     return TrialBatch(
@@ -192,16 +199,24 @@ def run_trials(
 _WORKER: dict = {}
 
 
-def _init_worker(spec: str, muscles: MuscleParameters | None) -> None:
+def _init_worker(spec: str, muscles: MuscleParameters | None, ended: Synchronized) -> None:
     die_with_parent()
     single_thread_torch()
     _WORKER["controller"] = load_controller(spec)
     _WORKER["muscles"] = muscles
+    _WORKER["ended"] = ended
+
+
+def _count_ended(k: int) -> None:
+    counter = _WORKER["ended"]
+    with counter.get_lock():
+        counter.value += k
 
 
 def _run_in_worker(args: tuple) -> TrialBatch:
     initial_ankle, n_envs, keep, seed, rest_exit, full = args
-    return run_trials(_WORKER["controller"], initial_ankle, n_envs, _WORKER["muscles"], keep, seed, rest_exit, full)
+    controller, muscles = _WORKER["controller"], _WORKER["muscles"]
+    return run_trials(controller, initial_ankle, n_envs, muscles, keep, seed, rest_exit, full, _count_ended)
 
 
 class TrialRunner:
@@ -226,13 +241,16 @@ class TrialRunner:
         self.spec, self.workers, self.n_envs = str(spec), workers, n_envs
         self.muscles, self.rest_exit_s = muscles, rest_exit_s
         self._pool = None
+        self._ended: Synchronized | None = None  # trials ended in the workers, for progress
         self._local = None
         self._rest_exit: RestExit | None = None
         self._rest_probed = False
 
     def __enter__(self) -> TrialRunner:
         if self.workers > 1:
-            self._pool = mp.get_context("spawn").Pool(self.workers, _init_worker, (self.spec, self.muscles))
+            context = mp.get_context("spawn")
+            self._ended = context.Value("q", 0)
+            self._pool = context.Pool(self.workers, _init_worker, (self.spec, self.muscles, self._ended))
         else:
             self._local = load_controller(self.spec)
         return self
@@ -279,19 +297,27 @@ class TrialRunner:
             return run_trials(
                 controller, initial_ankle, self.n_envs, self.muscles, keep_trajectories, seed, rest_exit, full_history
             )
-        # Chunks of up to 4 batches (the batch refills within a chunk), at least one per worker.
-        size = max(1, min(4 * self.n_envs, -(-len(initial_ankle) // self.workers)))
-        chunks = [initial_ankle[i : i + size] for i in range(0, len(initial_ankle), size)]
+        # One chunk per worker: its batch refills throughout, so only the chunk's last trials run in a
+        # part-empty batch. (Chunks of 4 batches kept 66% of the batch slots busy on the 10,000-trial
+        # reference; one chunk per worker keeps 96%.) Progress comes from the workers' shared counter.
+        K = len(initial_ankle)
+        size = max(1, -(-K // self.workers))
+        chunks = [initial_ankle[i : i + size] for i in range(0, K, size)]
         jobs = [
             (c, self.n_envs, keep_trajectories, seed + i * size, rest_exit, full_history) for i, c in enumerate(chunks)
         ]
-        parts = []
-        done = 0
-        for part in self._pool.imap(_run_in_worker, jobs, chunksize=1):
-            parts.append(part)
-            done += len(part.reason)
-            if progress is not None:
-                progress(done, len(initial_ankle))
+        self._ended.value = 0
+        pending = self._pool.map_async(_run_in_worker, jobs, chunksize=1)
+        reported = 0
+        while not pending.ready():
+            pending.wait(PROGRESS_POLL_S)
+            ended = min(self._ended.value, K)
+            if progress is not None and ended != reported:
+                progress(ended, K)
+                reported = ended
+        parts = pending.get()
+        if progress is not None and reported < K:
+            progress(K, K)
         return TrialBatch.concatenate(parts)
 
 

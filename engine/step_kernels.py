@@ -26,7 +26,8 @@ def coordination_terms(
     ten_J: np.ndarray,
     moment_entries: np.ndarray,
     moment_slots: np.ndarray,
-    mass: np.ndarray,
+    padded_mass: np.ndarray,
+    mass_gather: np.ndarray,
     bias: np.ndarray,
     constraint: np.ndarray,
     qpos: np.ndarray,
@@ -48,12 +49,16 @@ def coordination_terms(
 
     sensors (N, nsensor) with the m tendon lengths from column length_at and speeds from velocity_at;
     ten_J (N, k) the sparse tendon Jacobian entries, of which moment_entries land at the flat (a * m)
-    moment_slots with their sign flipped (J_M^T = -dL/dq^T); mass (N, nv, nv); bias, constraint, qpos,
-    qvel, target (N, nv); kp, kv (nv,); actuated_dofs (a,); params MuscleParameters.packed (7, m).
+    moment_slots with their sign flipped (J_M^T = -dL/dq^T); padded_mass (N, nM + 1) the MjData.M rows
+    with a zero appended, and mass_gather (nv, nv) their dense layout (engine.model.world.mass_matrix_gather);
+    bias, constraint, qpos, qvel, target (N, nv); kp, kv (nv,); actuated_dofs (a,); params
+    MuscleParameters.packed (7, m).
     A = moment * gain (J_M^T dF/da), b = moment @ passive (J_M^T F(0)), tau = stable PD on actuated_dofs.
     """
     n_muscles, n_actuated = params.shape[1], actuated_dofs.shape[0]
-    full_tau = np.empty(qvel.shape[1])
+    nv = qvel.shape[1]
+    mass = np.empty((nv, nv))
+    full_tau = np.empty(nv)
     for i in ids:
         for j in range(n_muscles):
             g, f0, _, _, _ = fiber_terms_one(sensors[i, length_at + j], sensors[i, velocity_at + j], params, j)
@@ -69,7 +74,10 @@ def coordination_terms(
                 A[i, r, j] = moment[i, r, j] * gain[i, j]
                 total += moment[i, r, j] * passive[i, j]
             b[i, r] = total
-        stable_pd_one(mass[i], bias[i], constraint[i], qpos[i], qvel[i], target[i], kp, kv, dt, full_tau)
+        for r in range(nv):
+            for c in range(nv):
+                mass[r, c] = padded_mass[i, mass_gather[r, c]]
+        stable_pd_one(mass, bias[i], constraint[i], qpos[i], qvel[i], target[i], kp, kv, dt, full_tau)
         for r in range(n_actuated):
             tau[i, r] = full_tau[actuated_dofs[r]]
 

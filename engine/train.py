@@ -110,9 +110,12 @@ class TrainState:
 
 
 def git_commit() -> str:
+    """The code's commit, with "-dirty" when tracked files outside trained/ differ from it. Outputs written
+    into trained/ (controllers are identified by their own hashes) do not make the code dirty."""
     try:
         out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True)
+        status = ["git", "status", "--porcelain", "--untracked-files=no", "--", ":/", ":(top,exclude)trained"]
+        dirty = subprocess.run(status, capture_output=True, text=True)
         return out.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"

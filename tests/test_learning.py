@@ -233,3 +233,27 @@ def test_baseline_falls_from_leaning_states():
     assert summary["successes"] == 0
     assert np.all(trials.end_time < 5.0)
     assert np.all(np.isfinite(trials.initial_com))
+
+
+def test_code_version_ignores_outputs_in_trained_but_not_code_changes(tmp_path, monkeypatch):
+    import subprocess
+
+    from engine.train import git_commit
+
+    def git(*args: str) -> None:
+        subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@t", *args], cwd=tmp_path, check=True)
+
+    (tmp_path / "engine").mkdir()
+    (tmp_path / "trained").mkdir()
+    (tmp_path / "engine" / "code.py").write_text("x = 1\n")
+    (tmp_path / "trained" / "evaluation.json").write_text("{}\n")
+    git("init", "-q")
+    git("add", ".")
+    git("commit", "-q", "-m", "start")
+    monkeypatch.chdir(tmp_path / "engine")
+    clean = git_commit()
+    assert len(clean) == 40
+    (tmp_path / "trained" / "evaluation.json").write_text('{"successes": 618}\n')
+    assert git_commit() == clean
+    (tmp_path / "engine" / "code.py").write_text("x = 2\n")
+    assert git_commit() == clean + "-dirty"

@@ -10,6 +10,7 @@ from pydantic import ValidationError
 from shapely.geometry import box
 
 from engine.balance_env import TERMINATION_REASONS
+from engine.controller import load_controller
 from engine.profiles import MuscleProfile
 from engine.region.adaptive import AdaptiveConfig
 from engine.region.geometry import alpha_shape, area_by_velocity_sign, iou, zero_velocity_range
@@ -128,14 +129,21 @@ def test_small_adaptive_run(tmp_path):
 
 
 def test_weaker_muscles_do_not_balance_better():
-    from engine.episodes import run_trials_parallel
+    from engine.episodes import TrialRunner, run_trials, run_trials_parallel
     from engine.evaluate import sample_initial_states
 
     initial = sample_initial_states(24, seed=11)
-    healthy = run_trials_parallel(SHIPPED, initial, workers=2)
+    reports: list[tuple[int, int]] = []
+    with TrialRunner(SHIPPED, workers=2) as runner:
+        healthy = runner.run(initial, progress=lambda done, total: reports.append((done, total)))
     weak = run_trials_parallel(SHIPPED, initial, workers=2, muscles=MuscleProfile(strength=0.7).muscles())
     assert weak.success.sum() <= healthy.success.sum()
     assert healthy.success.sum() > 0
+    # Two workers give the trials of one process, in order; progress counts up to every trial.
+    one_process = run_trials(load_controller(SHIPPED), initial)
+    assert healthy.reason.tolist() == one_process.reason.tolist()
+    assert healthy.end_time == pytest.approx(one_process.end_time)
+    assert reports[-1] == (24, 24) and [d for d, _ in reports] == sorted({d for d, _ in reports})
 
 
 def test_early_exit_at_rest_is_anchored_and_agrees_with_full_trials():

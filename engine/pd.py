@@ -1,7 +1,8 @@
-"""Stable PD control (Tan, Liu and Turk 2011) in the form MASS uses, compiled with numba.
+"""Stable PD control (Tan, Liu and Turk 2011) in the form MASS uses, compiled with numba for one
+environment; the fused physics-step kernel (engine.step_kernels) calls it for each environment of a batch.
 
-`stable_pd_one` serves one environment inside the fused physics-step kernel (engine.step_kernels);
-`stable_pd_torques` is its batched form.
+tau = -kp (q + dt qdot - target) - kv (qdot + dt qddot), with qddot predicted from
+(M + dt Kv) qddot = -bias + p + d + constraint, so the damping acts on the next step's velocity.
 """
 
 from __future__ import annotations
@@ -23,8 +24,11 @@ def stable_pd_one(
     dt: float,
     out: np.ndarray,
 ) -> None:
-    """Desired generalised forces (nv,) of one environment into `out`; arguments as `stable_pd_torques`
-    without the batch axis. M + dt Kv is symmetric positive definite: solved by Cholesky."""
+    """Desired generalised forces (nv,) of one environment into `out`.
+
+    mass_matrix (nv, nv); bias, constraint, qpos, qvel, target (nv,) in dof space; kp, kv (nv,), zero on
+    unactuated dofs. M + dt Kv is symmetric positive definite: solved by Cholesky.
+    """
     nv = qvel.shape[0]
     lhs = mass_matrix.copy()
     rhs = np.empty(nv)
@@ -50,33 +54,3 @@ def stable_pd_one(
         rhs[k] /= lhs[k, k]
     for k in range(nv):
         out[k] -= dt * kv[k] * rhs[k]
-
-
-@njit(cache=True, nogil=True)
-def _stable_pd_rows(mass_matrix, bias, constraint, qpos, qvel, target, kp, kv, dt, out):
-    for i in range(qvel.shape[0]):
-        stable_pd_one(mass_matrix[i], bias[i], constraint[i], qpos[i], qvel[i], target[i], kp, kv, dt, out[i])
-
-
-def stable_pd_torques(
-    mass_matrix: np.ndarray,
-    bias: np.ndarray,
-    constraint: np.ndarray,
-    qpos: np.ndarray,
-    qvel: np.ndarray,
-    target: np.ndarray,
-    kp: np.ndarray,
-    kv: np.ndarray,
-    dt: float,
-) -> np.ndarray:
-    """Desired generalised forces (N, nv).
-
-    tau = -kp (q + dt qdot - target) - kv (qdot + dt qddot), with qddot predicted from
-    (M + dt Kv) qddot = -bias + p + d + constraint, so the damping acts on the next step's velocity.
-    mass_matrix (N, nv, nv); bias, constraint, qpos, qvel, target (N, nv) in dof space; kp, kv (nv,),
-    zero on unactuated dofs.
-    """
-    args = [np.ascontiguousarray(x, dtype=float) for x in (mass_matrix, bias, constraint, qpos, qvel, target, kp, kv)]
-    out = np.empty_like(args[1])
-    _stable_pd_rows(*args[:8], float(dt), out)
-    return out

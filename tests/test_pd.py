@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from engine.pd import stable_pd_torques
+from engine.pd import stable_pd_one
 
 
 def test_stable_pd_matches_the_dense_solve_and_leaves_unactuated_dofs_free(rng):
@@ -17,7 +17,9 @@ def test_stable_pd_matches_the_dense_solve_and_leaves_unactuated_dofs_free(rng):
     d = -kv * qvel
     lhs = mass + dt * np.diag(kv)
     qacc = np.linalg.solve(lhs, (p + d - bias + constraint)[..., None])[..., 0]
-    tau = stable_pd_torques(mass, bias, constraint, qpos, qvel, target, kp, kv, dt)
+    tau = np.empty((n, nv))
+    for i in range(n):
+        stable_pd_one(mass[i], bias[i], constraint[i], qpos[i], qvel[i], target[i], kp, kv, dt, tau[i])
     assert tau == pytest.approx(p + d - dt * kv * qacc, rel=1e-10, abs=1e-10)
     assert np.all(tau[:, :3] == 0.0)
     assert np.abs(tau[:, 3:]).min() > 1e-3

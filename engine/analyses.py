@@ -73,8 +73,9 @@ def successful_trials(
     seed: int,
     full_history: bool,
     max_rounds: int = 5,
-) -> tuple[TrialBatch, int]:
-    """Run trials from the distribution until `wanted` succeed; returns the successes and trials run."""
+) -> tuple[TrialBatch, int, int]:
+    """Run trials from the distribution until `wanted` succeed; returns the first `wanted` successes, the
+    trials run and the successes among them."""
     parts, successes, run = [], 0, 0
     for round_ in range(max_rounds):
         n = max(16, int((wanted - successes) / max(successes / run, 0.2) * 1.2)) if run else int(wanted * 1.3)
@@ -91,20 +92,7 @@ def successful_trials(
             break
     batch = TrialBatch.concatenate(parts)
     ok = np.flatnonzero(batch.success)[:wanted]
-    return _select(batch, ok), run, successes
-
-
-def _select(batch: TrialBatch, idx: np.ndarray) -> TrialBatch:
-    return TrialBatch(
-        initial_ankle=batch.initial_ankle[idx],
-        initial_com=batch.initial_com[idx],
-        reason=batch.reason[idx],
-        end_time=batch.end_time[idx],
-        final_joints=batch.final_joints[idx],
-        final_com=batch.final_com[idx],
-        settle_time=batch.settle_time[idx],
-        trajectories=[batch.trajectories[i] for i in idx] if batch.trajectories is not None else None,
-    )
+    return batch.select(ok), run, successes
 
 
 def mean_history(trials: TrialBatch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -160,6 +160,7 @@ class BatchedBalanceEnv:
         self.sim_time = np.zeros(n)
         self.ankle = np.zeros(n)
         self.target = np.zeros((n, nv))
+        self.previous_action = np.full((n, self.action_dim), np.nan)  # clipped; NaN before an episode's first
         self.coordination_log: list[tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
         """When a list, one random physics step of every control step appends (A, b, tau) of the live
         environments (float32): the MCN's training tuples, as MASS logs them."""
@@ -209,6 +210,7 @@ class BatchedBalanceEnv:
         self.control_step[ids] = 0
         self.end_time[ids] = 0.0
         self.sim_time[ids] = 0.0
+        self.previous_action[ids] = np.nan
         self.coordinator.reset(mask)
         return self.observation()
 
@@ -225,6 +227,8 @@ class BatchedBalanceEnv:
         live = self.alive.copy()
         low, high = self.action_bounds()
         action = np.clip(np.asarray(action, dtype=float).reshape(self.n_envs, -1), low, high)
+        action_change = np.nan_to_num(action - self.previous_action, nan=0.0)
+        self.previous_action[live] = action[live]
         full = np.concatenate([action, action], axis=1) if self.config.symmetric_action else action
         self.target[:] = 0.0
         self.target[:, self.index.actuated_dofs] = full
@@ -243,7 +247,7 @@ class BatchedBalanceEnv:
         self.reason[truncated] = TERMINATION_REASONS.index("time_limit")
         self.end_time[truncated] = self.control_step[truncated] / self.config.control_hz
         self.alive &= ~truncated
-        terms = reward_terms(self.config.reward, self._reward_inputs())
+        terms = reward_terms(self.config.reward, {**self._reward_inputs(), "action_change": action_change})
         reward = np.where(live, terms.pop("total"), 0.0)
         info = {name: np.where(live, value, 0.0) for name, value in terms.items()}
         info["reason"] = self.reason.copy()

@@ -75,8 +75,12 @@ def cmd_bench_sim(args: argparse.Namespace) -> int:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
     import torch
 
+    from engine.balance_env import EnvConfig
+    from engine.rewards import RewardConfig
     from engine.train import TrainConfig, train
 
     # The trainer's updates are small; one thread each keeps two trainers (or a trainer and its
@@ -91,7 +95,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         curriculum_switch=args.curriculum_switch,
     )
     init_from = Path(args.init_from) if args.init_from else None
-    meta = train(Path(args.out), config, resume=args.resume, init_from=init_from)
+    env_config = replace(EnvConfig(), reward=replace(RewardConfig(), w_action_rate=args.action_rate_weight))
+    meta = train(Path(args.out), config, resume=args.resume, init_from=init_from, env_config=env_config)
     _print(
         {k: meta[k] for k in ("name", "method", "iterations", "transitions", "wall_time_s", "best_training_success")},
         args.json,
@@ -251,7 +256,17 @@ def command_line() -> CommandLine:
         default=1000,
         help="method 3: iteration at which method 2 starts from the best method-1 networks",
     )
-    tr.add_argument("--init-from", help="method 3: start method 2 from this controller (e.g. trained/method1)")
+    tr.add_argument(
+        "--init-from",
+        help="start from this controller's networks (method 3: method 2 from e.g. trained/method1; method 1 or 2: "
+        "fine-tune it)",
+    )
+    tr.add_argument(
+        "--action-rate-weight",
+        type=float_range(0.0, 10.0, "--action-rate-weight"),
+        default=0.0,
+        help="weight of the reward term for smooth targets (not in the paper; 0, the default, leaves it out)",
+    )
     tr.add_argument("--json", action="store_true")
     tr.set_defaults(fn=cmd_train)
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from multiprocessing.sharedctypes import Synchronized
 
 import numpy as np
@@ -27,6 +27,8 @@ REST_DISTANCE = 0.02
 """m: the early exit at rest also needs the COM within this of where the controller comes to rest from the
 target posture. Successes end within 1 cm of it (1st-99th percentile over 300 method-1 trials); one that hovered
 slowly 5 cm behind it for 2 s, then fell, is why the position counts too."""
+SWAY_WINDOW_S = 2.0
+"""s: the residual sway of a trial is measured over its last this long."""
 PROGRESS_POLL_S = 0.5
 """s between progress reports of a parallel run."""
 REST_PROBE_ANKLE = 0.09745
@@ -60,6 +62,7 @@ class TrialBatch:
     final_joints: np.ndarray  # (K, 7) rad: pelvis tilt, hip, knee, ankle right, then left
     final_com: np.ndarray  # (K, 2)
     settle_time: np.ndarray  # (K,) s; NaN when the trial never settled
+    final_sway: np.ndarray  # (K,) m/s: half the range of the COM x velocity over the last SWAY_WINDOW_S
     trajectories: list[np.ndarray] | None
     """K arrays (T_k, 3) at the control rate: time, COM x, COM v; with full histories (T_k, 28): then the
     7 joint angles (rad, JOINT order of final_joints) and the 18 muscle activations."""
@@ -68,24 +71,29 @@ class TrialBatch:
     def success(self) -> np.ndarray:
         return np.isin(self.reason, SUCCESS_REASONS)
 
+    def select(self, idx: np.ndarray) -> TrialBatch:
+        """The trials at indices (or mask) idx, in that order."""
+        idx = np.flatnonzero(idx) if np.asarray(idx).dtype == bool else np.asarray(idx)
+        trajectories = None if self.trajectories is None else [self.trajectories[i] for i in idx]
+        return TrialBatch(**{name: getattr(self, name)[idx] for name in _per_trial_arrays()}, trajectories=trajectories)
+
     @staticmethod
     def concatenate(parts: list[TrialBatch]) -> TrialBatch:
         trajectories = None
         if all(p.trajectories is not None for p in parts):
             trajectories = [t for p in parts for t in p.trajectories]  # type: ignore[union-attr]
-        arrays = {
-            name: np.concatenate([getattr(p, name) for p in parts])
-            for name in (
-                "initial_ankle",
-                "initial_com",
-                "reason",
-                "end_time",
-                "final_joints",
-                "final_com",
-                "settle_time",
-            )
-        }
+        arrays = {name: np.concatenate([getattr(p, name) for p in parts]) for name in _per_trial_arrays()}
         return TrialBatch(**arrays, trajectories=trajectories)
+
+
+def _per_trial_arrays() -> tuple[str, ...]:
+    return tuple(f.name for f in fields(TrialBatch) if f.name != "trajectories")
+
+
+def sway_amplitude(time: np.ndarray, velocity: np.ndarray, window: float = SWAY_WINDOW_S) -> float:
+    """Half the range of velocity over the last `window` seconds of time (the whole trial if shorter)."""
+    last = velocity[time >= time[-1] - window]
+    return float(0.5 * (last.max() - last.min()))
 
 
 def settle_time(time: np.ndarray, speed: np.ndarray, threshold: float = SETTLE_SPEED) -> float:
@@ -184,6 +192,7 @@ def run_trials(
                 on_trials_ended(int(ended.size))
     trajectories = [np.array(r) for r in rows]
     settle = np.array([settle_time(t[:, 0], t[:, 2]) for t in trajectories])
+    sway = np.array([sway_amplitude(t[:, 0], t[:, 2]) for t in trajectories])
     return TrialBatch(
         initial_ankle=initial_ankle.copy(),
         initial_com=initial_com,
@@ -192,6 +201,7 @@ def run_trials(
         final_joints=final_joints,
         final_com=final_com,
         settle_time=settle,
+        final_sway=sway,
         trajectories=trajectories if keep_trajectories else None,
     )
 

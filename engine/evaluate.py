@@ -6,7 +6,7 @@ import numpy as np
 
 from engine.balance_env import TERMINATION_REASONS
 from engine.controller import controller_hash
-from engine.episodes import SETTLE_SPEED, TrialBatch, run_trials_parallel
+from engine.episodes import SETTLE_SPEED, SWAY_WINDOW_S, TrialBatch, run_trials_parallel
 from engine.muscles import MuscleParameters
 from engine.rsi import InitialStateDistribution
 from engine.train import method_distribution
@@ -40,6 +40,7 @@ def summarise(trials: TrialBatch) -> dict:
     }
     posture = {k: {"mean": _stat(np.mean, v), "sd": _stat(np.std, v)} for k, v in columns.items()}
     settle = trials.settle_time[ok]
+    sway = trials.final_sway[ok]
     settled = settle[np.isfinite(settle)]
     return {
         "trials": len(ok),
@@ -52,6 +53,12 @@ def summarise(trials: TrialBatch) -> dict:
             "sd": _stat(np.std, settled),
             "settled_fraction_of_successes": float(len(settled) / max(len(settle), 1)),
             "threshold_m_per_s": SETTLE_SPEED,
+        },
+        "residual_sway_m_per_s": {
+            "median": _stat(np.median, sway),
+            "p10": _stat(lambda v: np.percentile(v, 10), sway),
+            "p90": _stat(lambda v: np.percentile(v, 90), sway),
+            "measure": f"half the range of COM x velocity over a success's last {SWAY_WINDOW_S:g} s",
         },
     }
 

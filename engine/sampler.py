@@ -93,7 +93,7 @@ class RolloutWorker:
             ended = terminated | truncated
             out["next_values"][t], out["rewards"][t] = next_value.numpy(), reward
             out["terminated"][t], out["ends"][t] = terminated, ended
-            for name in ("r_posture", "r_torque", "r_upright", "r_xcom"):
+            for name in ("r_posture", "r_torque", "r_upright", "r_xcom", "r_action_rate"):
                 terms_sum[name] = terms_sum.get(name, 0.0) + float(info[name].sum())
             self.episode_return += reward
             self.episode_length += 1

@@ -397,7 +397,8 @@ class Trainer:
             return
         path = self.out / CURVE_FILE
         with path.open("w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(self.state.curve[0]))
+            columns = list(dict.fromkeys(k for row in self.state.curve for k in row))  # a resumed run may add some
+            w = csv.DictWriter(f, fieldnames=columns)
             w.writeheader()
             w.writerows(self.state.curve)
 
@@ -442,12 +443,20 @@ def curve_html(curve: list[dict], title: str) -> str:
     return fig.to_html(include_plotlyjs=True, full_html=True)
 
 
-def train(out: Path, config: TrainConfig, resume: bool = False, init_from: Path | None = None, log=print) -> dict:
-    """Train (or resume) into `out`; save the final networks as the controller, keep `best/`."""
+def train(
+    out: Path,
+    config: TrainConfig,
+    resume: bool = False,
+    init_from: Path | None = None,
+    log=print,
+    env_config: EnvConfig | None = None,
+) -> dict:
+    """Train (or resume, with the checkpoint's task) into `out`; save the final networks as the controller,
+    keep `best/`."""
     if resume and (out / CHECKPOINT_FILE).exists():
         trainer = Trainer.resume(out, config.iterations, log)
     else:
-        trainer = Trainer(out, config, init_from=init_from, log=log)
+        trainer = Trainer(out, config, env_config=env_config, init_from=init_from, log=log)
     trainer.run()
     if trainer.state.curve:
         (out / "curve.html").write_text(curve_html(trainer.state.curve, out.name))

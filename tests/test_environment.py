@@ -119,6 +119,31 @@ def test_pd_hold_at_kp300_falls_and_reports_a_reason():
     assert np.all(env.end_time < 3.0)
 
 
+def test_action_rate_term_scores_target_changes_and_is_off_by_default():
+    from dataclasses import replace
+
+    from engine.rewards import RewardConfig
+
+    target = np.array(EnvConfig().target_posture)
+    moved = target + np.array([0.1, -0.2, 0.05])
+    config = replace(EnvConfig(), reward=replace(RewardConfig(), w_action_rate=0.5))
+    paper, smooth = BatchedBalanceEnv(1, seed=0), BatchedBalanceEnv(1, config=config, seed=0)
+    rewards = {}
+    for name, env in (("paper", paper), ("smooth", smooth)):
+        env.reset(initial_ankle=np.array([[0.09745, 0.0]]))
+        steps = [env.step(a[None]) for a in (target, target, moved)]
+        rewards[name] = [s[1][0] for s in steps]
+        rates = [s[4]["r_action_rate"][0] for s in steps]
+        assert rates[:2] == [1.0, 1.0]  # the first step has no previous target; the second repeats it
+        assert rates[2] == pytest.approx(np.exp(-10.0 * 0.0525))
+        env.reset(initial_ankle=np.array([[0.09745, 0.0]]))
+        assert env.step(moved[None])[4]["r_action_rate"][0] == 1.0  # a reset forgets the last target
+    # The paper's reward leaves the term out; the weight adds exactly w * term.
+    assert np.array(rewards["smooth"]) - np.array(rewards["paper"]) == pytest.approx(
+        [0.5, 0.5, 0.5 * np.exp(-0.525)], abs=1e-12
+    )
+
+
 def test_nonfinite_state_ends_the_episode_without_crashing():
     env = BatchedBalanceEnv(2, seed=0)
     env.reset(initial_ankle=np.array([[0.09, 0.0], [0.09, 0.0]]))

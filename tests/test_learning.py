@@ -207,6 +207,17 @@ def test_evaluate_cli_on_shipped_controller_reports_documented_fields():
     assert set(result["final_posture"]) == {"pelvis_tilt_deg", "hip_deg", "knee_deg", "ankle_deg", "com_x_m"}
     assert "mean" in result["settle_time_s"]
     assert result["successes"] >= 1  # the shipped controller recovers from most of these states
+    sway = result["residual_sway_m_per_s"]
+    assert 0.0 < sway["p10"] <= sway["median"] <= sway["p90"] < 0.1  # the shipped controllers keep a sway
+
+
+def test_sway_amplitude_reads_the_last_window_only():
+    from engine.episodes import sway_amplitude
+
+    t = np.arange(0, 10, 1 / 30)
+    v = np.where(t < 7.5, 0.3 * np.sin(t), 0.02 * np.cos(2 * np.pi * 15 * t))  # a large early swing, then 15 Hz
+    assert sway_amplitude(t, v) == pytest.approx(0.02, rel=1e-3)
+    assert sway_amplitude(t, v, window=4.0) > 0.15
 
 
 def test_saved_controller_round_trips(tiny_run, tmp_path):

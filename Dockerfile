@@ -13,7 +13,7 @@ COPY trained trained
 # Editable, so that the engine finds models/ and trained/ beside its sources.
 RUN pip install --no-cache-dir -e .
 # A short trial compiles the numba kernels into the image's cache, so no worker compiles them on its first job.
-RUN balance simulate --ankle-deg 2 --seconds 0.1 --out /tmp/warm-up && rm -rf /tmp/warm-up
+RUN balance simulate --ankle-deg 2 --seconds 0.1 --out warm-up && rm -rf warm-up
 VOLUME /var/lib/balance
 EXPOSE 8000
 ENTRYPOINT ["balance"]

@@ -174,7 +174,9 @@ def test_cancel_a_running_job(service):
     client, workers = service
     if not any(p.poll() is None for p in workers.processes):
         workers.start()
-    job = client.post("/api/v1/jobs", json={"kind": "evaluate", "controller": "method1", "trials": 6}).json()
+    # Enough trials (tens of seconds) that the job cannot finish between the heartbeat that reports it
+    # evaluating and the one that carries the cancel: 6 trials once did, on a fast day.
+    job = client.post("/api/v1/jobs", json={"kind": "evaluate", "controller": "method1", "trials": 600}).json()
     wait_for(client, job["id"], lambda j: j["status"] == "running" and "evaluating" in (j["message"] or ""), 120)
     # The job runs niced (job_niceness, default 10) under its worker, so API requests go first.
     niced = []

@@ -29,7 +29,9 @@ WORKER_ENV = {
     "BALANCE_MAX_ATTEMPTS": "3",
     "OMP_NUM_THREADS": "1",
 }
-SMALL_ADAPTIVE = {"rays": 8, "rounds": 2, "extra_rays": 0}  # 17 trials: the centre, then 8 rays x 2 rounds
+# 33 trials: the centre, then 8 rays x 4 rounds. Four rounds keep the job simulating for several seconds, so
+# that the test can kill its worker mid-job even on a fast day (two rounds once left about 1.5 s).
+SMALL_ADAPTIVE = {"rays": 8, "rounds": 4, "extra_rays": 0}
 
 
 class Workers:
@@ -147,13 +149,13 @@ def test_region_job_survives_a_killed_worker_and_its_region_serves_margins(servi
     assert done["links"]["region"] == f"/api/v1/regions/{done['result']['region_id']}"
     region = client.get(done["links"]["region"]).json()
     assert region["subject_id"] == subject["id"] and region["profile_version"] == 1
-    assert region["strategy"] == "adaptive" and region["figures"]["trials"] == 17
+    assert region["strategy"] == "adaptive" and region["figures"]["trials"] == 33
     assert region["provenance"]["profile"]["strength"] == 0.9
     assert region["br_area"] > 0
     listed = client.get(f"/api/v1/subjects/{subject['id']}/regions").json()
     assert [r["id"] for r in listed["items"]] == [region["id"]]
     trials_csv = client.get(f"/api/v1/regions/{region['id']}/trials.csv").text
-    assert trials_csv.startswith("trial,") and len(trials_csv.strip().splitlines()) == 18
+    assert trials_csv.startswith("trial,") and len(trials_csv.strip().splitlines()) == 34
 
     centre = region["figures"]["centre_com"]
     states = [centre, [0.5, 2.0], [centre[0] + 0.01, centre[1] - 0.02]]
@@ -244,7 +246,7 @@ def test_stopping_the_service_stops_its_workers_and_requeues_the_running_job(tmp
         base = f"http://127.0.0.1:{settings.port}"
         _wait_healthy(base, serve)
         with httpx.Client(base_url=base, headers={"X-API-Key": key}, timeout=30) as api:
-            job = api.post("/api/v1/jobs", json={"kind": "evaluate", "controller": "method1", "trials": 64}).json()
+            job = api.post("/api/v1/jobs", json={"kind": "evaluate", "controller": "method1", "trials": 600}).json()
             deadline = time.monotonic() + 120
             while api.get(f"/api/v1/jobs/{job['id']}").json()["status"] != "running":
                 assert time.monotonic() < deadline, "the job never started"

@@ -162,8 +162,7 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(argv)
-    return args.fn(args)
+    return engine_cli.run_command(parser(), argv)
 
 
 if __name__ == "__main__":

@@ -56,14 +56,20 @@ def cmd_model_moment_arms(args: argparse.Namespace) -> int:
 def cmd_simulate(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from engine.balance_env import EnvConfig
-    from engine.coordination import ExactCoordinator
+    from engine.controller import BASELINE, load_controller
     from engine.simulate import run_trial, write_trial
 
-    config = replace(EnvConfig(), kp=args.kp)
-    trial = run_trial(np.radians(args.ankle_deg), np.radians(args.ankle_vel), args.seconds, ExactCoordinator(), config)
+    controller = load_controller(args.controller)
+    if args.coordinator == "mcn" and args.controller == BASELINE:
+        raise UsageError("--coordinator mcn needs a trained --controller: the baseline has no MCN")
+    if args.coordinator == "exact" and args.controller != BASELINE:
+        controller = replace(controller, name=f"{controller.name}, exact coordination", exact_coordination=True)
+    if args.kp is not None:
+        controller = replace(controller, env_config=replace(controller.env_config, kp=args.kp))
+    trial = run_trial(controller, np.radians(args.ankle_deg), np.radians(args.ankle_vel), args.seconds)
     paths = write_trial(trial, Path(args.out))
-    _print({"reason": trial.reason, "end_time_s": trial.end_time, **{k: str(v) for k, v in paths.items()}}, args.json)
+    summary = {"controller": trial.controller, "reason": trial.reason, "end_time_s": trial.end_time}
+    _print({**summary, **{k: str(v) for k, v in paths.items()}}, args.json)
     return 0
 
 
@@ -230,14 +236,29 @@ def command_line() -> CommandLine:
     ma.add_argument("--json", action="store_true")
     ma.set_defaults(fn=cmd_model_moment_arms)
 
-    sim = sub.add_parser("simulate", help="one trial holding the target posture, written as CSV and HTML")
+    sim = sub.add_parser("simulate", help="one trial of a controller, written as CSV and HTML")
     sim.add_argument("--ankle-deg", type=float_range(-40, 40, "--ankle-deg"), required=True)
     sim.add_argument(
         "--ankle-vel", type=float_range(-200, 200, "--ankle-vel"), default=0.0, help="initial ankle velocity (deg/s)"
     )
     sim.add_argument("--seconds", type=float_range(0.05, 60, "--seconds"), default=10.0)
-    sim.add_argument("--coordinator", choices=["exact"], default="exact")
-    sim.add_argument("--kp", type=float_range(0, 10000, "--kp"), default=300.0, help="PD stiffness (N m/rad)")
+    sim.add_argument(
+        "--controller",
+        default="baseline",
+        help="trained/NAME, or 'baseline' (stable PD holding the target posture, Eq. 7 solved exactly)",
+    )
+    sim.add_argument(
+        "--coordinator",
+        choices=["mcn", "exact"],
+        default=None,
+        help="muscle coordination: the controller's own by default (its MCN; exact for the baseline)",
+    )
+    sim.add_argument(
+        "--kp",
+        type=float_range(0, 10000, "--kp"),
+        default=None,
+        help="PD stiffness (N m/rad); the controller's by default",
+    )
     sim.add_argument("--out", required=True)
     sim.add_argument("--json", action="store_true")
     sim.set_defaults(fn=cmd_simulate)
@@ -324,9 +345,21 @@ def command_line() -> CommandLine:
     return CommandLine(p, sub, bench)
 
 
+class UsageError(Exception):
+    """Arguments that parse one by one but do not go together."""
+
+
+def run_command(cli: argparse.ArgumentParser, argv: list[str] | None = None) -> int:
+    """Parse argv and run its command; a named input that is not there is a usage error, not a traceback."""
+    args = cli.parse_args(argv)
+    try:
+        return args.fn(args)
+    except (UsageError, FileNotFoundError) as e:  # FileNotFoundError: a controller, profile or poses file
+        cli.exit(2, f"balance: error: {e}\n")
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(argv)
-    return args.fn(args)
+    return run_command(parser(), argv)
 
 
 if __name__ == "__main__":

@@ -63,6 +63,8 @@ class LearnedController:
     policy: ActorCritic
     norm: RunningNorm
     mcn: MuscleCoordinationNet
+    exact_coordination: bool = False
+    """Solve Eq. 7 exactly in place of the MCN: the oracle against which the MCN is judged."""
 
     def targets(self, obs: np.ndarray) -> np.ndarray:
         with torch.inference_mode():
@@ -71,7 +73,7 @@ class LearnedController:
         return action_to_targets(action, self.env_config, self.ppo_config)
 
     def coordinator(self) -> Coordinator:
-        return NetworkCoordinator(self.mcn)
+        return ExactCoordinator() if self.exact_coordination else NetworkCoordinator(self.mcn)
 
 
 def action_to_targets(action: np.ndarray, env_config: EnvConfig, ppo_config: PPOConfig) -> np.ndarray:

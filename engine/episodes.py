@@ -257,12 +257,13 @@ class TrialRunner:
         self._rest_probed = False
 
     def __enter__(self) -> TrialRunner:
+        # Loaded here even for the pool: a pool whose initializer raises respawns its workers forever, so a
+        # missing or unreadable controller must fail in this process, before any worker starts.
+        self._local = load_controller(self.spec)
         if self.workers > 1:
             context = mp.get_context("spawn")
             self._ended = context.Value("q", 0)
             self._pool = context.Pool(self.workers, _init_worker, (self.spec, self.muscles, self._ended))
-        else:
-            self._local = load_controller(self.spec)
         return self
 
     def __exit__(self, *exc) -> None:

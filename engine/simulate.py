@@ -1,4 +1,4 @@
-"""One trial from a chosen initial ankle state, written out as time series (CSV) and a Plotly page."""
+"""One trial of a controller from a chosen initial ankle state, written out as time series (CSV) and a Plotly page."""
 
 from __future__ import annotations
 
@@ -10,8 +10,10 @@ import numpy as np
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
-from engine.balance_env import TERMINATION_REASONS, BatchedBalanceEnv, EnvConfig
-from engine.coordination import Coordinator, ExactCoordinator
+from engine.balance_env import TERMINATION_REASONS
+from engine.controller import Controller
+from engine.episodes import run_trials
+from engine.model.compiled import SIDED_MUSCLE_NAMES
 
 JOINT_COLUMNS = ("pelvis_tilt", "hip_r", "knee_r", "ankle_r", "hip_l", "knee_l", "ankle_l")
 
@@ -25,32 +27,24 @@ class Trial:
     muscle_names: tuple[str, ...]
     reason: str
     end_time: float
+    controller: str
 
 
-def run_trial(
-    ankle_angle: float,
-    ankle_velocity: float,
-    seconds: float,
-    coordinator: Coordinator | None = None,
-    config: EnvConfig | None = None,
-) -> Trial:
-    """Hold the target posture with stable PD (no policy) from the given initial ankle state."""
-    cfg = replace(config or EnvConfig(), episode_seconds=seconds)
-    env = BatchedBalanceEnv(1, cfg, coordinator or ExactCoordinator())
-    env.reset(initial_ankle=np.array([[ankle_angle, ankle_velocity]]))
-    target = np.array([cfg.target_posture if cfg.symmetric_action else cfg.target_posture * 2])
-    rows = [(0.0, env.com_state()[0], env.joint_angles()[0], env.activation[0].copy())]
-    while env.alive[0]:
-        _, _, _, _, info = env.step(target)
-        rows.append((float(info["time"][0]), env.com_state()[0], env.joint_angles()[0], env.activation[0].copy()))
+def run_trial(controller: Controller, ankle_angle: float, ankle_velocity: float, seconds: float) -> Trial:
+    """One closed-loop trial of `seconds` (or until it ends early) from the given initial ankle state (rad, rad/s)."""
+    timed = replace(controller, env_config=replace(controller.env_config, episode_seconds=seconds))
+    initial = np.array([[ankle_angle, ankle_velocity]])
+    batch = run_trials(timed, initial, n_envs=1, keep_trajectories=True, full_history=True)
+    history = batch.trajectories[0]
     return Trial(
-        time=np.array([r[0] for r in rows]),
-        com=np.array([r[1] for r in rows]),
-        joints=np.array([r[2] for r in rows]),
-        activations=np.array([r[3] for r in rows]),
-        muscle_names=env.index.muscle_names,
-        reason=TERMINATION_REASONS[int(env.reason[0])],
-        end_time=float(env.end_time[0]),
+        time=history[:, 0],
+        com=history[:, 1:3],
+        joints=history[:, 3:10],
+        activations=history[:, 10:],
+        muscle_names=SIDED_MUSCLE_NAMES,
+        reason=TERMINATION_REASONS[int(batch.reason[0])],
+        end_time=float(batch.end_time[0]),
+        controller=controller.name,
     )
 
 
@@ -103,5 +97,5 @@ def trial_figure(trial: Trial) -> go.Figure:
     fig.update_yaxes(title_text="COM v (m/s)", row=1, col=1)
     for r, c in ((1, 2), (2, 1), (2, 2)):
         fig.update_xaxes(title_text="time (s)", row=r, col=c)
-    fig.update_layout(title=f"Trial: {trial.reason} at {trial.end_time:.2f} s", height=800)
+    fig.update_layout(title=f"Trial ({trial.controller}): {trial.reason} at {trial.end_time:.2f} s", height=800)
     return fig

@@ -54,3 +54,33 @@ def test_simulate_rejects_out_of_range_input(tmp_path):
     assert not any(tmp_path.iterdir())
     out = _balance("simulate", "--ankle-deg", "nan", "--out", str(tmp_path))
     assert out.returncode == 2 and "--ankle-deg" in out.stderr
+
+
+def _activations(directory: Path) -> list[list[float]]:
+    with (directory / "activations.csv").open() as f:
+        return [[float(v) for v in row[1:]] for row in list(csv.reader(f))[1:]]
+
+
+def test_simulate_a_trained_controller_with_its_mcn_or_the_exact_coordinator(tmp_path):
+    runs = {}
+    for coordinator in ("mcn", "exact"):
+        out = tmp_path / coordinator
+        args = ("--controller", "trained/method1", "--coordinator", coordinator, "--seconds", "1", "--out", str(out))
+        done = _balance("simulate", "--ankle-deg", "5", *args, "--json")
+        assert done.returncode == 0, done.stderr
+        runs[coordinator] = json.loads(done.stdout), _activations(out)
+    (mcn, mcn_act), (exact, exact_act) = runs["mcn"], runs["exact"]
+    assert mcn["controller"] == "method1" and exact["controller"] == "method1, exact coordination"
+    # The shipped controller holds a 5-degree lean for the whole second with either coordinator.
+    assert mcn["reason"] == exact["reason"] == "time_limit" and len(mcn_act) == len(exact_act) == 31
+    # Same targets from the same CPN, other muscle coordination: the MCN's activations are its own.
+    assert max(abs(a - b) for a, b in zip(mcn_act[1], exact_act[1], strict=True)) > 0.01
+    assert "method1, exact coordination" in (tmp_path / "exact" / "trial.html").read_text()
+
+
+def test_simulate_names_a_missing_controller_and_a_coordinator_it_lacks(tmp_path):
+    out = _balance("simulate", "--ankle-deg", "5", "--controller", "trained/absent", "--out", str(tmp_path / "a"))
+    assert out.returncode == 2 and "controller: no controller.pt in trained/absent" in out.stderr
+    out = _balance("simulate", "--ankle-deg", "5", "--coordinator", "mcn", "--out", str(tmp_path / "b"))
+    assert out.returncode == 2 and "--coordinator mcn needs a trained --controller" in out.stderr
+    assert not any(tmp_path.iterdir())

@@ -146,6 +146,14 @@ def test_weaker_muscles_do_not_balance_better():
     assert reports[-1] == (24, 24) and [d for d, _ in reports] == sorted({d for d, _ in reports})
 
 
+def test_a_missing_controller_fails_before_any_worker_starts(tmp_path):
+    from engine.episodes import TrialRunner
+
+    # A pool whose initializer raises respawns its workers forever: this once hung instead of failing.
+    with pytest.raises(FileNotFoundError, match=r"no controller\.pt"), TrialRunner(str(tmp_path / "absent"), workers=2):
+        pass
+
+
 def test_early_exit_at_rest_is_anchored_and_agrees_with_full_trials():
     from engine.episodes import REST_DISTANCE, TrialRunner
 

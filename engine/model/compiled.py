@@ -15,6 +15,8 @@ from engine.model.tables import MODELS_DIR
 SIDES = ("r", "l")
 LEG_JOINTS = ("hip_flexion", "knee_angle", "ankle_angle")
 MUSCLE_NAMES = ("hamstrings", "bifemsh", "glut_max", "iliopsoas", "rect_fem", "vasti", "gastroc", "soleus", "tib_ant")
+SIDED_MUSCLE_NAMES = tuple(f"{mu}_{s}" for s in SIDES for mu in MUSCLE_NAMES)
+"""(18,) the model's muscles, right side first, as its tendons are ordered."""
 
 
 def model_path(pelvis_joint: PelvisJoint = "planar") -> Path:
@@ -72,7 +74,7 @@ def _sensor_slice(m: mujoco.MjModel, name: str) -> slice:
 
 def model_index(m: mujoco.MjModel) -> ModelIndex:
     joints = [f"{j}_{s}" for s in SIDES for j in LEG_JOINTS]
-    muscles = tuple(f"{mu}_{s}" for s in SIDES for mu in MUSCLE_NAMES)
+    muscles = SIDED_MUSCLE_NAMES
     if tuple(m.tendon(i).name for i in range(m.ntendon)) != muscles:
         raise ValueError("tendon order differs from the expected muscle order")
     bodies = ["pelvis"] + [f"{b}_{s}" for s in SIDES for b in ("femur", "tibia", "foot")]

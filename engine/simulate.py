@@ -24,7 +24,6 @@ class Trial:
     com: np.ndarray  # (T, 2) COM x relative to the mean ankle (m), COM x velocity (m/s)
     joints: np.ndarray  # (T, 7) rad, JOINT_COLUMNS
     activations: np.ndarray  # (T, 18)
-    muscle_names: tuple[str, ...]
     reason: str
     end_time: float
     controller: str
@@ -41,7 +40,6 @@ def run_trial(controller: Controller, ankle_angle: float, ankle_velocity: float,
         com=history[:, 1:3],
         joints=history[:, 3:10],
         activations=history[:, 10:],
-        muscle_names=SIDED_MUSCLE_NAMES,
         reason=TERMINATION_REASONS[int(batch.reason[0])],
         end_time=float(batch.end_time[0]),
         controller=controller.name,
@@ -58,7 +56,7 @@ def write_trial(trial: Trial, out: Path) -> dict[str, Path]:
     }
     _write_csv(paths["com"], ["time_s", "com_x_m", "com_v_m_s"], trial.time, trial.com)
     _write_csv(paths["joints"], ["time_s", *(f"{j}_deg" for j in JOINT_COLUMNS)], trial.time, np.degrees(trial.joints))
-    _write_csv(paths["activations"], ["time_s", *trial.muscle_names], trial.time, trial.activations)
+    _write_csv(paths["activations"], ["time_s", *SIDED_MUSCLE_NAMES], trial.time, trial.activations)
     paths["html"].write_text(trial_figure(trial).to_html(include_plotlyjs=True, full_html=True))
     return paths
 
@@ -91,7 +89,7 @@ def trial_figure(trial: Trial) -> go.Figure:
     fig.add_trace(go.Scatter(x=trial.time, y=trial.com[:, 1], name="COM v (m/s)"), row=1, col=2)
     for k, name in enumerate(JOINT_COLUMNS):
         fig.add_trace(go.Scatter(x=trial.time, y=np.degrees(trial.joints[:, k]), name=f"{name} (deg)"), row=2, col=1)
-    for k, name in enumerate(trial.muscle_names):
+    for k, name in enumerate(SIDED_MUSCLE_NAMES):
         fig.add_trace(go.Scatter(x=trial.time, y=trial.activations[:, k], name=name), row=2, col=2)
     fig.update_xaxes(title_text="COM x (m)", row=1, col=1)
     fig.update_yaxes(title_text="COM v (m/s)", row=1, col=1)

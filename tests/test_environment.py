@@ -216,3 +216,26 @@ def test_a_non_finite_copy_ends_alone_and_never_reaches_the_others():
     for i in (0, 2):
         assert poisoned.alive[i] == clean.alive[i]
         assert np.array_equal(poisoned.qpos[i], clean.qpos[i])
+
+
+def test_per_side_action_drives_each_leg_and_matches_the_symmetric_form_when_equal():
+    from dataclasses import replace
+
+    initial = np.array([[0.1, 0.0]])
+    symmetric = BatchedBalanceEnv(1, seed=0)
+    per_side = BatchedBalanceEnv(1, replace(EnvConfig(), symmetric_action=False), seed=0)
+    assert symmetric.action_dim == 3 and per_side.action_dim == 6
+    symmetric.reset(initial_ankle=initial)
+    per_side.reset(initial_ankle=initial)
+    target = np.asarray(EnvConfig().target_posture) + np.array([0.1, -0.1, 0.05])
+    for _ in range(5):
+        obs_3, *_ = symmetric.step(target[None])
+        obs_6, *_ = per_side.step(np.concatenate([target, target])[None])
+    assert obs_6 == pytest.approx(obs_3, abs=1e-9)
+    # Only the right hip's target raised: the right hip flexes further than the left (by 0.035 rad here).
+    uneven = BatchedBalanceEnv(1, replace(EnvConfig(), symmetric_action=False), seed=0)
+    uneven.reset(initial_ankle=initial)
+    for _ in range(5):
+        uneven.step(np.concatenate([target + np.array([0.2, 0.0, 0.0]), target])[None])
+    hip_r, hip_l = uneven.joint_angles()[0, [1, 4]]
+    assert hip_r - hip_l > 0.02

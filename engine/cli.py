@@ -107,13 +107,15 @@ def cmd_model_moment_arms(args: argparse.Namespace) -> int:
 def cmd_simulate(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from engine.learn.controller import BASELINE, load_controller
+    from engine.learn.controller import load_controller
+    from engine.provenance import BUILT_IN_CONTROLLERS
     from engine.trials.simulate import run_trial, write_trial
 
     controller = load_controller(args.controller)
-    if args.coordinator == "mcn" and args.controller == BASELINE:
-        raise UsageError("--coordinator mcn needs a trained --controller: the baseline has no MCN")
-    if args.coordinator == "exact" and args.controller != BASELINE:
+    built_in = args.controller in BUILT_IN_CONTROLLERS
+    if args.coordinator == "mcn" and built_in:
+        raise UsageError(f"--coordinator mcn needs a trained --controller: {args.controller} has no MCN")
+    if args.coordinator == "exact" and not built_in:
         controller = replace(controller, name=f"{controller.name}, exact coordination", exact_coordination=True)
     if args.kp is not None:
         controller = replace(controller, env_config=replace(controller.env_config, kp=args.kp))
@@ -407,7 +409,7 @@ def command_line() -> CommandLine:
     tr.set_defaults(fn=cmd_train)
 
     ev = sub.add_parser("evaluate", help="success and final posture on the method-2 test distribution")
-    ev.add_argument("--controller", required=True, help="trained/NAME or 'baseline'")
+    ev.add_argument("--controller", required=True, help="trained/NAME, 'baseline' or 'lqr' (the classical controller)")
     ev.add_argument("--trials", type=int_range(1, 10**6, "--trials"), default=1000, help="trials, in [1, 1000000]")
     ev.add_argument("--seed", type=int, default=0, help="seed of the initial states")
     ev.add_argument("--workers", type=int_range(1, 64, "--workers"), default=2, help="simulation processes, in [1, 64]")
@@ -417,7 +419,7 @@ def command_line() -> CommandLine:
     ev.set_defaults(fn=cmd_evaluate)
 
     rg = sub.add_parser("region", help="balance region (PBR and BR) of a controller for a subject profile")
-    rg.add_argument("--controller", required=True, help="trained/NAME or 'baseline'")
+    rg.add_argument("--controller", required=True, help="trained/NAME, 'baseline' or 'lqr' (the classical controller)")
     rg.add_argument(
         "--trials", type=int_range(10, 10**6, "--trials"), default=10000, help="dense trials, in [10, 1000000]"
     )
@@ -436,7 +438,7 @@ def command_line() -> CommandLine:
     rg.set_defaults(fn=cmd_region)
 
     rp = sub.add_parser("report", help="the paper's analyses for a controller, as one HTML page")
-    rp.add_argument("--controller", required=True, help="trained/NAME or 'baseline'")
+    rp.add_argument("--controller", required=True, help="trained/NAME, 'baseline' or 'lqr' (the classical controller)")
     rp.add_argument("--out", required=True, help="output directory of report.html")
     rp.add_argument("--region", action="append", help="LABEL=DIR/region.json, e.g. method_1=regions/m1/region.json")
     rp.add_argument(
@@ -490,7 +492,9 @@ def command_line() -> CommandLine:
     bt.add_argument("--json", action="store_true", help=JSON_HELP)
     bt.set_defaults(fn=cmd_bench_train)
     br = bench.add_parser("region", help="dense and adaptive region timings, BR margins per second")
-    br.add_argument("--controller", default="trained/method1", help="trained/NAME or 'baseline'")
+    br.add_argument(
+        "--controller", default="trained/method1", help="trained/NAME, 'baseline' or 'lqr' (the classical controller)"
+    )
     br.add_argument(
         "--trials", type=int_range(50, 10**5, "--trials"), default=1000, help="dense trials, in [50, 100000]"
     )

@@ -10,6 +10,10 @@ from engine.model.compiled import PelvisJoint, model_path
 
 BASELINE = "baseline"
 """The no-learning controller's name: it has no directory of its own."""
+CLASSICAL = "lqr"
+"""The classical comparison controller's name (engine.learn.classical): no directory, no learning."""
+BUILT_IN_CONTROLLERS = (BASELINE, CLASSICAL)
+"""Controllers made by code alone: identified by their name, not by a file."""
 CONTROLLER_FILE = "controller.pt"
 """The networks' file inside a learned controller's directory."""
 
@@ -27,9 +31,9 @@ def git_commit() -> str:
 
 
 def controller_hash(spec: str | Path) -> str:
-    """SHA-256 of controller.pt (or of the word 'baseline')."""
-    if str(spec) == BASELINE:
-        return hashlib.sha256(BASELINE.encode()).hexdigest()
+    """SHA-256 of controller.pt (or of a built-in controller's name)."""
+    if str(spec) in BUILT_IN_CONTROLLERS:
+        return hashlib.sha256(str(spec).encode()).hexdigest()
     return hashlib.sha256((Path(spec) / CONTROLLER_FILE).read_bytes()).hexdigest()
 
 

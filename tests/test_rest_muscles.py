@@ -12,13 +12,7 @@ import numpy as np
 import pytest
 from scipy.optimize import lsq_linear
 
-from engine.analyses.rest_muscles import (
-    contact_geoms,
-    muscle_terms_at_rest,
-    standing_qpos,
-    static_holding,
-    static_rest_solution,
-)
+from engine.analyses.rest_muscles import muscle_terms_at_rest, static_rest_solution
 from engine.learn.controller import load_controller
 from engine.model.compiled import SIDED_MUSCLE_NAMES, load_model, model_index
 from engine.model.constants import GRAVITY
@@ -29,6 +23,7 @@ from engine.sim.coordination import (
 )
 from engine.sim.muscles import MuscleParameters, activation_step
 from engine.sim.rsi import REFERENCE_ANKLE_RAD
+from engine.sim.statics import contact_geoms, standing_qpos, static_holding
 from engine.trials.episodes import ActivationWindow
 from engine.trials.evaluate import rest_targets
 

@@ -1,18 +1,9 @@
 """`balance rest-muscles`: which muscles Eq. 7 chooses to hold the model still at rest, and why a
 controller's resting activations differ from that.
 
-Static part (no controller, no PD). At a standing pose with both feet flat on the ground, zero velocity and
-zero acceleration, the joint torques that hold the pose are the model's inverse dynamics:
-    tau + J_c^T f = g(q)    (M qacc + c = 0: only gravity is left of the bias forces),
-with g(q) from MuJoCo's mj_inverse (qvel = qacc = 0, the ground left out) and f the ground's vertical forces
-at the six contact points. MuJoCo's own contact forces are not used: its soft contacts give, at qacc = 0, the
-spring-damper force of whatever penetration the pose was placed at, which need not carry the body's weight
-(the pelvis dofs would then need a force no actuator has). At rest the ground carries exactly the weight and
-puts the centre of pressure under the COM; with feet flat and the pose symmetric, the least-norm vertical
-forces that balance the three pelvis dofs are that, statically determinate: each foot carries half, split
-between heel and toes by the moment (no friction is needed at rest). The six actuated rows of
-g(q) - J_c^T f are the holding torques, and Eq. 7 is solved exactly for them, with the muscle terms A and b
-at the pose and zero fibre velocity, once per regularisation weighting (ACTIVATION_WEIGHTINGS).
+Static part (no controller, no PD): Eq. 7 is solved exactly for the holding torques of a standing pose
+(engine.sim.statics), with the muscle terms A and b at the pose and zero fibre velocity, once per
+regularisation weighting (ACTIVATION_WEIGHTINGS).
 
 Controller part (optional). One trial of the controller from the reference ankle angle at rest, with the
 exact coordinator, separates the causes over its last 2 s: Eq. 7 for the holding torques of its own
@@ -24,7 +15,6 @@ objective.
 
 from __future__ import annotations
 
-import copy
 from dataclasses import replace
 
 import mujoco
@@ -44,69 +34,12 @@ from engine.sim.balance_env import TERMINATION_REASONS, BatchedBalanceEnv
 from engine.sim.coordination import ACTIVATION_WEIGHTINGS, ExactCoordinator, activation_weights
 from engine.sim.muscles import MuscleParameters, muscle_state
 from engine.sim.rsi import REFERENCE_ANKLE_RAD
+from engine.sim.statics import contact_geoms, standing_qpos, static_holding
 from engine.trials.episodes import SWAY_WINDOW_S, ActivationWindow
 from engine.trials.evaluate import rest_targets
 
 TARGET_POSE_DEG = (0.0, 0.0, float(np.degrees(REFERENCE_ANKLE_RAD)))
 """Hip, knee, ankle (deg) of the default static pose: straight legs at the reference ankle angle."""
-
-
-def standing_qpos(m: mujoco.MjModel, hip: float, knee: float, ankle: float) -> np.ndarray:
-    """qpos (nq,) of the planar model standing with both legs at hip, knee, ankle (rad), feet flat and their
-    contact spheres touching the ground: the pelvis tilts by -(hip + knee + ankle) (every joint turns about
-    the same axis) and moves down onto the floor."""
-    ix = model_index(m)
-    d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, m.key("upright").id)
-    d.qpos[ix.actuated_qpos] = np.tile([hip, knee, ankle], 2)
-    d.qpos[ix.pelvis_tilt_qpos] = -(hip + knee + ankle)
-    mujoco.mj_kinematics(m, d)
-    contacts = contact_geoms(m)
-    lowest = min(d.geom_xpos[g, 2] - m.geom_size[g, 0] for g in contacts)
-    d.qpos[ix.pelvis_height_qpos] -= lowest
-    return d.qpos.copy()
-
-
-def contact_geoms(m: mujoco.MjModel) -> np.ndarray:
-    """Ids of the feet's contact spheres (the geoms that collide), right foot first."""
-    ix = model_index(m)
-    return np.array([g for b in ix.foot_bodies for g in range(m.ngeom) if m.geom_bodyid[g] == b and m.geom_contype[g]])
-
-
-def static_holding(m: mujoco.MjModel, qpos: np.ndarray) -> dict[str, np.ndarray]:
-    """Inverse dynamics at rest (see the module docstring) at qpos standing on the ground.
-
-    Returns tau (6,) the actuated joints' holding torques (N m, right then left), ground (k,) the vertical
-    force at each contact sphere (N, contact_geoms order), gravity (nv,) g(q), and root_residual (3,) of the
-    pelvis dofs (N, N, N m; zero when the ground can hold the pose without pulling)."""
-    ix = model_index(m)
-    d = mujoco.MjData(m)
-    d.qpos[:] = qpos
-    d.qvel[:] = 0.0
-    d.qacc[:] = 0.0
-    m = _without_constraints(m)
-    mujoco.mj_inverse(m, d)
-    gravity = d.qfrc_inverse.copy()
-    mujoco.mj_kinematics(m, d)
-    mujoco.mj_comPos(m, d)
-    jac = np.zeros((3, m.nv))
-    rows = []
-    for g in contact_geoms(m):
-        point = d.geom_xpos[g] - np.array([0.0, 0.0, m.geom_size[g, 0]])
-        mujoco.mj_jac(m, d, jac, None, point, m.geom_bodyid[g])
-        rows.append(jac[2].copy())
-    Jc = np.array(rows)  # (k, nv): vertical force at each contact point -> generalised force
-    root = np.setdiff1d(np.arange(m.nv), ix.actuated_dofs)
-    ground = np.linalg.lstsq(Jc[:, root].T, gravity[root], rcond=None)[0]
-    held = gravity - Jc.T @ ground
-    return {"tau": held[ix.actuated_dofs], "ground": ground, "gravity": gravity, "root_residual": held[root]}
-
-
-def _without_constraints(m: mujoco.MjModel) -> mujoco.MjModel:
-    """A copy of m with contacts and joint limits left out (the ground is added by hand)."""
-    bare = copy.copy(m)
-    bare.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
-    return bare
 
 
 def muscle_terms_at_rest(

@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from engine.learn.ppo import ActorCritic, PPOConfig, RunningNorm
-from engine.provenance import BASELINE, CONTROLLER_FILE
+from engine.provenance import BASELINE, CLASSICAL, CONTROLLER_FILE
 from engine.sim.balance_env import BatchedBalanceEnv, EnvConfig
 from engine.sim.coordination import (
     Coordinator,
@@ -136,13 +136,19 @@ def save_controller(
 
 
 def load_controller(spec: str | Path) -> Controller:
-    """`baseline`, or a directory holding controller.pt (e.g. trained/method1)."""
+    """`baseline`, `lqr` (engine.learn.classical), or a directory holding controller.pt (e.g. trained/method1)."""
     if str(spec) == BASELINE:
         return BaselineController(EnvConfig())
+    if str(spec) == CLASSICAL:
+        from engine.learn.classical import LQRController  # its set-up solves the model's statics
+
+        return LQRController()
     directory = Path(spec)
     path = directory / CONTROLLER_FILE
     if not path.is_file():
-        raise FileNotFoundError(f"controller: no {CONTROLLER_FILE} in {directory} (or use '{BASELINE}')")
+        raise FileNotFoundError(
+            f"controller: no {CONTROLLER_FILE} in {directory} (or use '{BASELINE}' or '{CLASSICAL}')"
+        )
     saved = torch.load(path, weights_only=True)
     ppo_config = dataclass_from_dict(PPOConfig, saved["ppo_config"])
     policy = ActorCritic(saved["obs_dim"], saved["act_dim"], ppo_config.hidden)

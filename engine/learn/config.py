@@ -9,6 +9,7 @@ from typing import Annotated
 from annotated_types import Ge, Gt, Interval
 
 from engine.options import SEED_MAX
+from engine.sim.profiles import ProfileDistribution
 from engine.sim.rsi import REFERENCE_ANKLE_RAD, InitialStateDistribution, method_distribution
 
 
@@ -56,6 +57,13 @@ class TrainConfig:
     """Iterations between checkpoints."""
     best_window: Annotated[int, Ge(1)] = 20
     """Iterations over which the success fraction that selects the best networks is averaged."""
+    patient_profiles: bool = False
+    """Train one controller over patients: every episode draws its muscles from
+    engine.sim.profiles.ProfileDistribution, the CPN observes the profile and sets each side's targets."""
+
+    def profiles(self) -> ProfileDistribution | None:
+        """The muscle profiles training draws from (None: the healthy model only)."""
+        return ProfileDistribution() if self.patient_profiles else None
 
     def distribution(self, phase: int) -> InitialStateDistribution:
         return method_distribution(

@@ -24,6 +24,7 @@ from engine.processes import die_with_parent, single_thread_torch
 from engine.sim.balance_env import TERMINATION_REASONS, BatchedBalanceEnv, EnvConfig
 from engine.sim.coordination import ExactCoordinator, MCNConfig, MuscleCoordinationNet, NetworkCoordinator
 from engine.sim.muscles import MuscleParameters
+from engine.sim.profiles import ProfileDistribution
 
 SUCCESS = TERMINATION_REASONS.index("time_limit")
 
@@ -48,10 +49,11 @@ class RolloutWorker:
         n_envs: int,
         seed: int,
         muscles: MuscleParameters | None = None,
+        profiles: ProfileDistribution | None = None,
     ):
         torch.manual_seed(seed)
         self.env_config, self.ppo_config = env_config, ppo_config
-        self.env = BatchedBalanceEnv(n_envs, env_config, ExactCoordinator(), muscles, seed)
+        self.env = BatchedBalanceEnv(n_envs, env_config, ExactCoordinator(), muscles, seed, profiles)
         self.model = ActorCritic(self.env.observation_dim, self.env.action_dim, ppo_config.hidden)
         self.mcn = MuscleCoordinationNet()
         self.obs = self.env.reset()
@@ -135,9 +137,10 @@ def rollout_worker_args(
     envs_per_worker: int,
     seed: int,
     muscles: MuscleParameters | None = None,
+    profiles: ProfileDistribution | None = None,
 ) -> list[tuple]:
     """RolloutWorker's arguments for each of n_workers workers: worker w is seeded seed + 1000 w."""
-    return [(env_config, ppo_config, envs_per_worker, seed + 1000 * w, muscles) for w in range(n_workers)]
+    return [(env_config, ppo_config, envs_per_worker, seed + 1000 * w, muscles, profiles) for w in range(n_workers)]
 
 
 class SamplerPool:

@@ -60,6 +60,8 @@ class Trainer:
         self.out, self.config, self.log = out, config, log
         self.ppo = ppo or PPOConfig()
         self.base_env_config = env_config or EnvConfig()
+        if config.patient_profiles:  # one side may be weaker: each side gets its own targets
+            self.base_env_config = replace(self.base_env_config, profile_observation=True, symmetric_action=False)
         self.init_from = init_from
         torch.manual_seed(config.seed)
         self.rng = np.random.default_rng(config.seed)
@@ -88,7 +90,10 @@ class Trainer:
             self.pool.close()
         seed = self.config.seed + 7919 * (self.state.iteration + 1)
         c = self.config
-        self.pool = start_sampler(rollout_worker_args(c.workers, self.env_config(), self.ppo, c.envs_per_worker, seed))
+        args = rollout_worker_args(
+            c.workers, self.env_config(), self.ppo, c.envs_per_worker, seed, profiles=c.profiles()
+        )
+        self.pool = start_sampler(args)
 
     def save_checkpoint(self) -> None:
         self.out.mkdir(parents=True, exist_ok=True)
@@ -366,6 +371,7 @@ class Trainer:
             "ppo_config": asdict(self.ppo),
             "env_config": asdict(self.env_config()),
             "mcn": self.mcn_report,
+            "profile_distribution": asdict(p) if (p := self.config.profiles()) else None,
             **(extra or {}),
         }
         (self.out / "metadata.json").write_text(json.dumps(meta, indent=2))

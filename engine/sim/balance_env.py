@@ -10,7 +10,8 @@ their last read-outs; their copies idle in the world until reset.
 
 Observation (28,): x and z of the COMs of pelvis+torso, femur, tibia and foot (right, then left), relative
 to the mean initial position of the two foot COMs (x) and the ground (z), then their world-frame linear
-velocities. The model is planar, so y carries nothing.
+velocities. The model is planar, so y carries nothing. Then, when the config asks for them, the filtered
+targets (target_smoothing_s) and the environment's muscle profile (profile_observation).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from engine.model.world import WorldViews, load_world, mass_matrix_gather, world
 from engine.sim.config import EnvConfig, action_dim, observation_dim
 from engine.sim.coordination import Coordinator, ExactCoordinator
 from engine.sim.muscles import MuscleParameters
+from engine.sim.profiles import ProfileDistribution, profile_features
 from engine.sim.rewards import reward_terms
 from engine.sim.rsi import initialise_state
 from engine.sim.step_kernels import apply_excitations, coordination_terms
@@ -44,7 +46,10 @@ class BatchedBalanceEnv:
         coordinator: Coordinator | None = None,
         muscles: MuscleParameters | None = None,
         seed: int | None = None,
+        profiles: ProfileDistribution | None = None,
     ):
+        """muscles: every environment's (a patient's; healthy by default). profiles: draw each environment's
+        muscles from this distribution at every reset instead (training one controller over patients)."""
         self.config = config or EnvConfig()
         self.model = load_model("planar")
         """One copy's model: its sizes and indices hold for every environment."""
@@ -60,7 +65,14 @@ class BatchedBalanceEnv:
         self._foot_rows = np.array(self.index.foot_bodies) - 1  # rows of views.xpos
         self.n_envs = n_envs
         self.coordinator = coordinator or ExactCoordinator()
-        self.muscles = muscles or MuscleParameters.from_tables()
+        self.healthy = MuscleParameters.from_tables()
+        self.muscles = muscles or self.healthy
+        """The muscles given at construction; with `profiles`, the environments' own are in muscle_table."""
+        self.profiles = profiles
+        self.muscle_table = np.ascontiguousarray(np.repeat(self.muscles.packed[None], n_envs, axis=0))
+        """(N, 8, 18): each environment's MuscleParameters.packed, what the kernels read."""
+        self.profile = np.repeat(self._features_of(self.muscles)[None], n_envs, axis=0)
+        """(N, PROFILE_FEATURES): each environment's profile as a conditioned controller observes it."""
         self.dt = float(self.model.opt.timestep)
         self.substeps = round(1.0 / (self.config.control_hz * self.dt))
         self.max_control_steps = round(self.config.episode_seconds * self.config.control_hz)
@@ -158,6 +170,8 @@ class BatchedBalanceEnv:
             v.qfrc_constraint[i] = d.qfrc_constraint  # stable PD reads it before the next mj_step2
         mujoco.mj_step1(self.world, self.data)  # the other copies' results do not change
         self._read(ids)
+        if self.profiles is not None:
+            self.set_profiles(ids, *self.profiles.sample(self.rng, ids.size))
         self.initial_ankle[ids] = np.stack([angle, velocity], axis=-1)
         self.foot_start[ids] = self._foot_positions(ids)
         self.origin_x[ids] = self.foot_start[ids, :, 0].mean(axis=1)
@@ -174,6 +188,19 @@ class BatchedBalanceEnv:
         self.smoothed[ids] = np.clip(self.qpos[np.ix_(ids, self.index.actuated_qpos)], low, high)
         self.coordinator.reset(mask)
         return self.observation()
+
+    def set_profiles(
+        self, ids: np.ndarray, strength: np.ndarray, tau_act_scale: np.ndarray, tau_deact_scale: np.ndarray
+    ) -> None:
+        """Give environments `ids` the muscles of these profiles: strength (k, 18), time-constant scales (k,)."""
+        for i, s, ta, td in zip(ids, strength, tau_act_scale, tau_deact_scale, strict=True):
+            self.muscle_table[i] = self.healthy.scaled(s, ta, td).packed
+        self.profile[ids] = profile_features(strength, tau_act_scale, tau_deact_scale)
+
+    def _features_of(self, muscles: MuscleParameters) -> np.ndarray:
+        strength = muscles.max_force / self.healthy.max_force
+        tau = [muscles.tau_act[0] / self.healthy.tau_act[0], muscles.tau_deact[0] / self.healthy.tau_deact[0]]
+        return np.concatenate([strength, tau])
 
     # ----------------------------------------------------------------------------------- stepping
     def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
@@ -235,7 +262,7 @@ class BatchedBalanceEnv:
             self.gain,
             self.passive,
             self.moment,
-            self.muscles.packed,
+            self.muscle_table,
             self.dt,
             self.activation,
             self.excitation,
@@ -291,7 +318,7 @@ class BatchedBalanceEnv:
             self._kv,
             self.dt,
             ix.actuated_dofs,
-            self.muscles.packed,
+            self.muscle_table,
             self.gain,
             self.passive,
             self.moment,
@@ -374,6 +401,8 @@ class BatchedBalanceEnv:
         parts = [pos.reshape(self.n_envs, -1), vel.reshape(self.n_envs, -1)]
         if self.config.target_smoothing_s > 0:
             parts.append(self.smoothed[:, : self.action_dim])
+        if self.config.profile_observation:
+            parts.append(self.profile)
         obs = np.concatenate(parts, axis=1)
         return np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
 

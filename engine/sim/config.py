@@ -9,6 +9,7 @@ from typing import Annotated
 import numpy as np
 from annotated_types import Ge, Interval
 
+from engine.sim.profiles import PROFILE_FEATURES
 from engine.sim.rewards import RewardConfig
 from engine.sim.rsi import InitialStateDistribution
 
@@ -44,6 +45,9 @@ class EnvConfig:
     """Time constant (s) of a first-order low-pass filter between the policy's target angles and stable PD,
     advanced at the physics rate. 0 passes each target through for the whole control step (the paper).
     When on, the filtered targets of the action's joints join the observation, so the task stays Markov."""
+    profile_observation: bool = False
+    """Append the environment's muscle profile (engine.sim.profiles.profile_features: 18 strength scales and
+    the two time-constant scales) to the observation: a controller conditioned on the patient."""
     initial_state: InitialStateDistribution = field(default_factory=InitialStateDistribution)
     reward: RewardConfig = field(default_factory=RewardConfig)
 
@@ -54,5 +58,7 @@ def action_dim(config: EnvConfig) -> int:
 
 
 def observation_dim(config: EnvConfig) -> int:
-    """The body's 28 values, then the filtered targets of the action's joints when smoothing is on."""
-    return BODY_OBSERVATION_DIM + (action_dim(config) if config.target_smoothing_s > 0 else 0)
+    """The body's 28 values, then the filtered targets of the action's joints when smoothing is on, then the
+    muscle profile when the controller observes it."""
+    smoothing = action_dim(config) if config.target_smoothing_s > 0 else 0
+    return BODY_OBSERVATION_DIM + smoothing + (PROFILE_FEATURES if config.profile_observation else 0)

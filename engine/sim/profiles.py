@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from dataclasses import dataclass
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
@@ -102,3 +103,91 @@ def _check_scale(key: str, scale: float) -> None:
         raise ValueError(
             f"strength of {key!r} must be a finite number in [{STRENGTH_MIN}, {STRENGTH_MAX}], got {scale}"
         )
+
+
+MUSCLE_GROUPS: dict[str, tuple[str, ...]] = {
+    "plantarflexors": ("soleus", "gastroc"),
+    "dorsiflexors": ("tib_ant",),
+    "knee_extensors": ("vasti", "rect_fem"),
+    "hip_extensors": ("glut_max", "hamstrings"),
+    "hip_flexors": ("iliopsoas", "rect_fem"),
+}
+"""The clinic's muscle groups (both sides), as the profile form and the training distribution name them."""
+
+PROFILE_FEATURES = 2 * len(MUSCLE_NAMES) + 2
+"""What a profile-conditioned controller observes of its muscles: 18 strength scales, then the activation
+and deactivation time-constant scales."""
+
+
+def profile_features(strength: np.ndarray, tau_act_scale: np.ndarray, tau_deact_scale: np.ndarray) -> np.ndarray:
+    """(N, 18), (N,), (N,) -> (N, PROFILE_FEATURES) observation block."""
+    return np.concatenate([strength, np.stack([tau_act_scale, tau_deact_scale], axis=1)], axis=1)
+
+
+@dataclass(frozen=True)
+class ProfileDistribution:
+    """Random muscle profiles for training one controller over patients. Each component is drawn
+    independently with its probability, so that combinations (a weaker side that is also slow) occur:
+    - uniform weakness: every muscle scaled by U(uniform_min, 1);
+    - one side weaker: a random side scaled by U(side_min, 1) (0: hemiplegia);
+    - one group weaker: a random MUSCLE_GROUPS group, both sides, scaled by U(group_min, 1);
+    - slower activation: both time constants scaled by U(1, tau_max) together.
+    Scales multiply where components overlap. The healthy profile is drawn with probability
+    prod(1 - p) over the components (about 0.18 by default) and in no other way."""
+
+    p_uniform: float = 0.4
+    """Probability of uniform weakness."""
+    uniform_min: float = 0.3
+    """Lowest uniform strength scale."""
+    p_side: float = 0.4
+    """Probability of one weaker side."""
+    side_min: float = 0.0
+    """Lowest strength scale of the weaker side."""
+    p_group: float = 0.3
+    """Probability of one weaker muscle group."""
+    group_min: float = 0.3
+    """Lowest strength scale of the weaker group."""
+    p_slow: float = 0.3
+    """Probability of slower activation and deactivation."""
+    tau_max: float = 2.0
+    """Largest time-constant scale."""
+
+    def sample(self, rng: np.random.Generator, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """k profiles: strength (k, 18) in the model's muscle order, tau_act_scale and tau_deact_scale (k,)."""
+        strength = np.ones((k, len(SIDES), len(MUSCLE_NAMES)))
+        on = lambda p: rng.random(k) < p  # noqa: E731
+        uniform = on(self.p_uniform)
+        strength[uniform] *= rng.uniform(self.uniform_min, 1.0, uniform.sum())[:, None, None]
+        side = np.flatnonzero(on(self.p_side))
+        strength[side, rng.integers(len(SIDES), size=side.size)] *= rng.uniform(self.side_min, 1.0, side.size)[:, None]
+        groups = list(MUSCLE_GROUPS.values())
+        for i in np.flatnonzero(on(self.p_group)):
+            columns = [MUSCLE_NAMES.index(m) for m in groups[rng.integers(len(groups))]]
+            strength[i, :, columns] *= rng.uniform(self.group_min, 1.0)
+        tau = np.where(on(self.p_slow), rng.uniform(1.0, self.tau_max, k), 1.0)
+        return strength.reshape(k, -1), tau, tau.copy()
+
+    def covers(self, profile: MuscleProfile, tolerance: float = 1e-6) -> bool:
+        """Whether this distribution can draw the profile: one scale for every muscle of the stronger side
+        in [uniform_min, 1] but for one group's further scale in [group_min, 1], the other side that times
+        a scale in [side_min, 1], equal time-constant scales in [1, tau_max]. A patient outside it is an
+        extrapolation of a controller trained on it."""
+        tau = profile.tau_act_scale
+        if abs(tau - profile.tau_deact_scale) > tolerance or not 1.0 - tolerance <= tau <= self.tau_max + tolerance:
+            return False
+        s = profile.strength_vector().reshape(len(SIDES), len(MUSCLE_NAMES))
+        if s.max() > 1.0 + tolerance:
+            return False
+        strong = s[int(np.argmax(s.sum(axis=1)))]
+        weak = s[1 - int(np.argmax(s.sum(axis=1)))]
+        uniform = strong.max()
+        if uniform < self.uniform_min - tolerance:
+            return False
+        lowered = {MUSCLE_NAMES[j] for j in np.flatnonzero(strong < uniform - tolerance)}
+        if lowered:
+            ratios = strong[[MUSCLE_NAMES.index(m) for m in lowered]] / uniform
+            in_group = any(lowered <= set(group) for group in MUSCLE_GROUPS.values())
+            if not in_group or np.ptp(ratios) > tolerance or ratios.min() < self.group_min - tolerance:
+                return False
+        side = weak / strong  # strong > 0 everywhere: uniform_min and group_min are positive
+        return bool(np.ptp(side) <= tolerance and self.side_min - tolerance <= side.min())

@@ -51,17 +51,18 @@ def coordination_terms(
     ten_J (N, k) the sparse tendon Jacobian entries, of which moment_entries land at the flat (a * m)
     moment_slots with their sign flipped (J_M^T = -dL/dq^T); padded_mass (N, nM + 1) the MjData.M rows
     with a zero appended, and mass_gather (nv, nv) their dense layout (engine.model.world.mass_matrix_gather);
-    bias, constraint, qpos, qvel, target (N, nv); kp, kv (nv,); actuated_dofs (a,); params
-    MuscleParameters.packed (8, m).
+    bias, constraint, qpos, qvel, target (N, nv); kp, kv (nv,); actuated_dofs (a,); params (N, 8, m) each
+    environment's MuscleParameters.packed (a patient's muscles differ per environment when training over
+    profiles).
     A = moment * gain (J_M^T dF/da), b = moment @ passive (J_M^T F(0)), tau = stable PD on actuated_dofs.
     """
-    n_muscles, n_actuated = params.shape[1], actuated_dofs.shape[0]
+    n_muscles, n_actuated = params.shape[2], actuated_dofs.shape[0]
     nv = qvel.shape[1]
     mass = np.empty((nv, nv))
     full_tau = np.empty(nv)
     for i in ids:
         for j in range(n_muscles):
-            g, f0, _, _, _ = fiber_terms_one(sensors[i, length_at + j], sensors[i, velocity_at + j], params, j)
+            g, f0, _, _, _ = fiber_terms_one(sensors[i, length_at + j], sensors[i, velocity_at + j], params[i], j)
             gain[i, j] = g
             passive[i, j] = f0
         moment[i] = 0.0
@@ -103,8 +104,9 @@ def apply_excitations(
     The force uses the current activation, except on a first step after a reset (fresh), where the
     activation is the excitation (the paper's anticipation); then Eqs. 2-3 advance activation by dt.
     Writes activation, excitation, force (N, m), muscle_torque (N, a) = moment @ force and clears fresh.
+    params (N, 8, m) as in `coordination_terms`.
     """
-    n_muscles = params.shape[1]
+    n_muscles = params.shape[2]
     broken = 0
     for k in range(ids.shape[0]):
         i = ids[k]
@@ -116,7 +118,7 @@ def apply_excitations(
             finite = finite and np.isfinite(f)
             force[i, j] = f
             excitation[i, j] = u
-            activation[i, j] = next_activation_one(a, u, params[TAU_ACT, j], params[TAU_DEACT, j], dt)
+            activation[i, j] = next_activation_one(a, u, params[i, TAU_ACT, j], params[i, TAU_DEACT, j], dt)
         fresh[i] = False
         for r in range(muscle_torque.shape[1]):
             total = 0.0

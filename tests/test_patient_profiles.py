@@ -1,0 +1,126 @@
+"""Training over patients: the profile distribution, per-environment muscles and the profile in the
+observation. Real model, real environment, a real (tiny) training run."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from engine.learn.config import TrainConfig
+from engine.learn.controller import load_controller, save_controller
+from engine.learn.ppo import PPOConfig
+from engine.learn.train import Trainer
+from engine.model.compiled import MUSCLE_NAMES
+from engine.sim.balance_env import BatchedBalanceEnv
+from engine.sim.config import BODY_OBSERVATION_DIM, EnvConfig
+from engine.sim.coordination import ExactCoordinator
+from engine.sim.muscles import MuscleParameters
+from engine.sim.profiles import PROFILE_FEATURES, MuscleProfile, ProfileDistribution
+
+
+def test_distribution_draws_every_case_inside_its_stated_ranges():
+    d = ProfileDistribution()
+    strength, tau_act, tau_deact = d.sample(np.random.default_rng(0), 5000)
+    assert strength.shape == (5000, 18) and strength.min() >= 0.0 and strength.max() <= 1.0
+    np.testing.assert_array_equal(tau_act, tau_deact)
+    assert tau_act.min() >= 1.0 and tau_act.max() <= d.tau_max
+    healthy = (strength == 1).all(axis=1) & (tau_act == 1)
+    assert abs(healthy.mean() - 0.6 * 0.6 * 0.7 * 0.7) < 0.02
+    sides = strength.reshape(-1, 2, 9).mean(axis=2)
+    assert (np.abs(sides[:, 0] - sides[:, 1]) > 0.3).mean() > 0.1  # one side much weaker
+    assert (sides.min(axis=1) < 0.05).any()  # near-hemiplegia occurs
+    keys = [(s, m) for s in "rl" for m in MUSCLE_NAMES]
+    drawn = [
+        MuscleProfile(
+            muscle_strength={f"{m}_{s}": float(x) for (s, m), x in zip(keys, row, strict=True)},
+            tau_act_scale=float(t),
+            tau_deact_scale=float(t),
+        )
+        for row, t in zip(strength[:200], tau_act[:200], strict=True)
+    ]
+    assert all(d.covers(p) for p in drawn)
+
+
+@pytest.mark.parametrize(
+    "profile, covered",
+    [
+        (MuscleProfile(), True),
+        (MuscleProfile(strength=0.7), True),
+        (MuscleProfile(side_strength={"l": 0.0}), True),
+        (MuscleProfile(muscle_strength={"soleus": 0.5, "gastroc": 0.5}), True),
+        (MuscleProfile(tau_act_scale=1.5, tau_deact_scale=1.5), True),
+        (MuscleProfile(strength=0.2), False),  # weaker than any uniform weakness drawn
+        (MuscleProfile(strength=1.3), False),  # stronger than healthy
+        (MuscleProfile(muscle_strength={"soleus_l": 0.5}), False),  # one muscle of one side only
+        (MuscleProfile(tau_act_scale=3.0, tau_deact_scale=3.0), False),
+        (MuscleProfile(tau_act_scale=1.5), False),  # the distribution scales both together
+    ],
+)
+def test_coverage_says_which_patients_are_an_extrapolation(profile, covered):
+    assert ProfileDistribution().covers(profile) is covered
+
+
+def test_one_weak_environment_in_a_batch_moves_exactly_as_a_batch_of_weak_ones():
+    """Per-environment muscles: the kernels read each environment's own row."""
+    weak = MuscleProfile(side_strength={"l": 0.4}, tau_act_scale=1.5, tau_deact_scale=1.5)
+    start = np.array([[0.12, 0.05], [0.12, 0.05]])
+    mixed = BatchedBalanceEnv(2, EnvConfig(), ExactCoordinator(), seed=0)
+    mixed.reset(initial_ankle=start)
+    mixed.set_profiles(np.array([1]), weak.strength_vector()[None], np.array([1.5]), np.array([1.5]))
+    all_weak = BatchedBalanceEnv(2, EnvConfig(), ExactCoordinator(), weak.muscles(), seed=0)
+    all_weak.reset(initial_ankle=start)
+    healthy = BatchedBalanceEnv(2, EnvConfig(), ExactCoordinator(), seed=0)
+    healthy.reset(initial_ankle=start)
+    target = np.tile(EnvConfig().target_posture, (2, 1)) + np.array([0.0, 0.0, -0.05])
+    for _ in range(15):
+        for env in (mixed, all_weak, healthy):
+            env.step(target)
+    np.testing.assert_array_equal(mixed.qpos[1], all_weak.qpos[1])
+    np.testing.assert_array_equal(mixed.qpos[0], healthy.qpos[0])
+    assert np.abs(mixed.qpos[1] - mixed.qpos[0]).max() > 1e-3  # the weakness changed the motion
+
+
+def test_profile_observation_is_the_environments_muscles():
+    config = replace(EnvConfig(), profile_observation=True)
+    weak = MuscleProfile(strength=0.7, tau_act_scale=1.5, tau_deact_scale=1.5)
+    env = BatchedBalanceEnv(2, config, ExactCoordinator(), weak.muscles(), seed=0)
+    obs = env.reset()
+    assert obs.shape == (2, BODY_OBSERVATION_DIM + PROFILE_FEATURES)
+    np.testing.assert_allclose(obs[:, BODY_OBSERVATION_DIM:-2], 0.7)
+    np.testing.assert_allclose(obs[:, -2:], 1.5)
+    drawn = BatchedBalanceEnv(64, config, ExactCoordinator(), seed=1, profiles=ProfileDistribution())
+    obs = drawn.reset()
+    healthy = MuscleParameters.from_tables()
+    for i in (0, 17, 63):
+        strength = drawn.muscle_table[i, 0] / healthy.packed[0]
+        np.testing.assert_allclose(obs[i, BODY_OBSERVATION_DIM:-2], strength)
+    assert len({tuple(row) for row in obs[:, BODY_OBSERVATION_DIM:].round(6)}) > 32
+
+
+def test_a_controller_trained_over_patients_reads_the_profile(tmp_path):
+    config = TrainConfig(
+        iterations=1,
+        workers=1,
+        envs_per_worker=4,
+        mcn_pretrain_transitions=64,
+        mcn_pretrain_steps=5,
+        patient_profiles=True,
+    )
+    trainer = Trainer(
+        tmp_path, config, PPOConfig(transitions_per_iteration=64, epochs=1, minibatch_size=32), log=lambda *_: None
+    )
+    trainer.run()
+    save_controller(tmp_path, trainer.env_config(), trainer.ppo, trainer.model, trainer.norm, trainer.mcn)
+    assert trainer.write_metadata()["profile_distribution"]["side_min"] == 0.0
+    controller = load_controller(tmp_path)
+    assert controller.env_config.profile_observation and not controller.env_config.symmetric_action
+    env = BatchedBalanceEnv(1, controller.env_config, controller.coordinator(), seed=0)
+    obs = env.reset(initial_ankle=np.array([[0.1, 0.0]]))
+    weak = obs.copy()
+    weak[:, BODY_OBSERVATION_DIM : BODY_OBSERVATION_DIM + 9] = 0.3  # the right side at 30%
+    healthy_targets, weak_targets = controller.targets(obs), controller.targets(weak)
+    assert healthy_targets.shape == (1, 6)
+    assert np.abs(healthy_targets - weak_targets).max() > 1e-4
+    with torch.no_grad():
+        assert controller.policy.policy[0].in_features == BODY_OBSERVATION_DIM + PROFILE_FEATURES

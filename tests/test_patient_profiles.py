@@ -2,13 +2,14 @@
 observation. Real model, real environment, a real (tiny) training run."""
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
 from engine.learn.config import TrainConfig
-from engine.learn.controller import load_controller, save_controller
+from engine.learn.controller import load_controller, profile_adaptation, save_controller
 from engine.learn.ppo import PPOConfig
 from engine.learn.train import Trainer
 from engine.model.compiled import MUSCLE_NAMES
@@ -124,3 +125,12 @@ def test_a_controller_trained_over_patients_reads_the_profile(tmp_path):
     assert np.abs(healthy_targets - weak_targets).max() > 1e-4
     with torch.no_grad():
         assert controller.policy.policy[0].in_features == BODY_OBSERVATION_DIM + PROFILE_FEATURES
+    assert profile_adaptation(tmp_path, MuscleProfile(side_strength={"l": 0.0})) == "within its training range"
+    assert profile_adaptation(tmp_path, MuscleProfile(strength=0.2)) == "extrapolation"
+
+
+def test_a_healthy_controller_is_not_adapted_to_a_patient():
+    shipped = Path(__file__).parents[1] / "trained" / "method1"
+    assert profile_adaptation(shipped, MuscleProfile()) == "trained on this profile"
+    assert profile_adaptation(shipped, MuscleProfile(strength=0.7)) == "not adapted"
+    assert profile_adaptation("lqr", MuscleProfile(strength=0.7)) == "not learned"

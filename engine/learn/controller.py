@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from engine.learn.ppo import ActorCritic, PPOConfig, RunningNorm
-from engine.provenance import BASELINE, CLASSICAL, CONTROLLER_FILE
+from engine.provenance import BASELINE, BUILT_IN_CONTROLLERS, CLASSICAL, CONTROLLER_FILE
 from engine.sim.balance_env import BatchedBalanceEnv, EnvConfig
 from engine.sim.coordination import (
     Coordinator,
@@ -26,6 +26,7 @@ from engine.sim.coordination import (
     MuscleCoordinationNet,
     NetworkCoordinator,
 )
+from engine.sim.profiles import MuscleProfile, ProfileDistribution
 from engine.sim.rewards import RewardConfig
 from engine.sim.rsi import InitialStateDistribution
 
@@ -181,6 +182,30 @@ def read_metadata(directory: str | Path) -> dict:
         return json.loads(path.read_text()) if path.is_file() else {}
     except (OSError, ValueError):
         return {}
+
+
+PROFILE_ADAPTATIONS = (
+    "not learned",
+    "trained on this profile",
+    "within its training range",
+    "extrapolation",
+    "not adapted",
+)
+"""How a controller relates to the profile it drives (`profile_adaptation`)."""
+
+
+def profile_adaptation(spec: str | Path, profile: MuscleProfile) -> str:
+    """One of PROFILE_ADAPTATIONS: a built-in controller is 'not learned'; a controller trained over a
+    profile distribution (its metadata's profile_distribution) is 'within its training range' of a profile it
+    can draw and an 'extrapolation' otherwise; a controller trained on the healthy model alone is 'trained on
+    this profile' for the healthy profile and 'not adapted' to any other (a healthy nervous system driving a
+    patient's muscles)."""
+    if str(spec) in BUILT_IN_CONTROLLERS:
+        return "not learned"
+    distribution = read_metadata(spec).get("profile_distribution")
+    if distribution:
+        return "within its training range" if ProfileDistribution(**distribution).covers(profile) else "extrapolation"
+    return "trained on this profile" if profile.is_healthy() else "not adapted"
 
 
 def make_env(controller: Controller, n_envs: int, seed: int | None = None, muscles=None) -> BatchedBalanceEnv:

@@ -15,6 +15,7 @@ from dataclasses import asdict
 from functools import partial
 from pathlib import Path
 
+from engine.learn.controller import profile_adaptation
 from engine.model.constants import upright_omega
 from engine.provenance import controller_hash, git_commit, model_hash
 from engine.region.adaptive import AdaptiveConfig, adaptive_region
@@ -117,6 +118,7 @@ def compute_region(
             "controller_sha256": controller_hash(controller),
             "model_sha256": model_hash(),
             "profile": profile.model_dump(),
+            "profile_adaptation": profile_adaptation(controller, profile),
             "seed": seed,
             "code_version": git_commit(),
         },

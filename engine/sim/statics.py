@@ -1,7 +1,8 @@
 """The model standing still: a standing pose on the ground and the joint torques that hold it (inverse
 dynamics at rest), for the rest-muscles analysis and the classical controller's feedforward.
 
-At a standing pose with both feet flat on the ground, zero velocity and zero acceleration, the joint torques that hold the pose are the model's inverse dynamics:
+At a standing pose with both feet flat on the ground, zero velocity and zero acceleration, the joint torques
+that hold the pose are the model's inverse dynamics:
     tau + J_c^T f = g(q)    (M qacc + c = 0: only gravity is left of the bias forces),
 with g(q) from MuJoCo's mj_inverse (qvel = qacc = 0, the ground left out) and f the ground's vertical forces
 at the six contact points. MuJoCo's own contact forces are not used: its soft contacts give, at qacc = 0, the

@@ -238,6 +238,21 @@ def cmd_rest_muscles(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_dose_response(args: argparse.Namespace) -> int:
+    from engine.analyses.dose_response import dose_response, write_dose_response
+
+    result = dose_response(args.controller, args.trials, args.seed, args.workers, progress=_stderr)
+    out = Path(args.out)
+    write_dose_response(out, result)
+    (out / "dose_response.json").write_text(json.dumps(result, indent=2))
+    _print({"out": str(out), "shrink_onset": result["shrink_onset"]}, args.json)
+    return 0
+
+
+def _stderr(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
 def cmd_bench_region(args: argparse.Namespace) -> int:
     from engine.bench import bench_region, bench_region_executors
 
@@ -469,6 +484,19 @@ def command_line() -> CommandLine:
     rm.add_argument("--out", help="also write the JSON here")
     rm.add_argument("--json", action="store_true", help=JSON_HELP)
     rm.set_defaults(fn=cmd_rest_muscles)
+
+    dr = sub.add_parser(
+        "dose-response",
+        help="BR area against strength (100%% to 30%%) for all muscles, the plantarflexors and the dorsiflexors, "
+        "beside Pai and Patton (1997)",
+    )
+    dr.add_argument("--controller", default="trained/method1", help="trained/NAME (default: trained/method1)")
+    dr.add_argument("--trials", type=int_range(10, 100_000, "--trials"), default=500, help="per region (default: 500)")
+    dr.add_argument("--seed", type=int, default=0, help="seed of the initial states (default: 0)")
+    dr.add_argument("--workers", type=int_range(1, 64, "--workers"), default=2, help="processes (default: 2)")
+    dr.add_argument("--out", required=True, help="output directory (dose_response.json, dose_response.html)")
+    dr.add_argument("--json", action="store_true", help=JSON_HELP)
+    dr.set_defaults(fn=cmd_dose_response)
 
     bench = sub.add_parser("bench", help="benchmarks").add_subparsers(dest="bench_command", required=True)
     bs = bench.add_parser("sim", help="physics throughput, open and closed loop, one and two cores")

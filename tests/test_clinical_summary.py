@@ -1,4 +1,5 @@
-"""The clinical summary on real regions: the shipped method1 profiles at matched 1000-trial sampling."""
+"""The clinical summary on real regions: the first-generation method 1's profile regions at matched
+1000-trial sampling (trained/experiments/gen1_method1, frozen, so that the figures below stay theirs)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from shapely.geometry import box
 from engine.region.geometry import from_geojson
 from engine.region.summary import FOOT_LENGTH_M, clinical_summary, reading
 
-METHOD1 = Path(__file__).parents[1] / "trained" / "method1"
+METHOD1 = Path(__file__).parents[1] / "trained" / "experiments" / "gen1_method1"
 
 
 def pbr(directory: Path):

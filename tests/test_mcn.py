@@ -28,7 +28,7 @@ ROOT = Path(__file__).parents[1]
 SOLEUS_L = SIDED_MUSCLE_NAMES.index("soleus_l")
 
 
-SHIPPED_MCN_OUTPUTS = {  # NetworkCoordinator on one fixed random tuple, recorded before MCNConfig existed
+FIRST_GENERATION_MCN_OUTPUTS = {  # NetworkCoordinator on one fixed random tuple, recorded before MCNConfig existed
     1: [0.121763, 0.429278, 0.555284, 0.959966, 0.982006, 0.434577, 0.495396, 0, 0,
         0.380579, 0, 0.788993, 0.742276, 0.992635, 0.823329, 0.555358, 0, 0],
     2: [0.363237, 0, 0.8869, 0.959788, 0.99855, 0.944164, 0.176373, 0, 0.062004,
@@ -39,13 +39,13 @@ SHIPPED_MCN_OUTPUTS = {  # NetworkCoordinator on one fixed random tuple, recorde
 
 
 @pytest.mark.parametrize("method", [1, 2, 3])
-def test_shipped_controllers_load_their_own_mcn_architecture(method):
-    controller = load_controller(ROOT / "trained" / f"method{method}")
+def test_first_generation_controllers_load_their_own_mcn_architecture(method):
+    controller = load_controller(ROOT / "trained" / "experiments" / f"gen1_method{method}")
     assert controller.mcn.config == LEGACY_MCN
     rng = np.random.default_rng(17)
     A, b, tau = rng.normal(0, 40, (1, 6, 18)), rng.normal(0, 5, (1, 6)), rng.normal(0, 20, (1, 6))
     a = NetworkCoordinator(controller.mcn).excitations(A, b, tau)
-    np.testing.assert_allclose(a[0], SHIPPED_MCN_OUTPUTS[method], atol=2e-6)
+    np.testing.assert_allclose(a[0], FIRST_GENERATION_MCN_OUTPUTS[method], atol=2e-6)
     x = torch.from_numpy(np.concatenate([A.reshape(1, -1), b, tau], 1).astype(np.float32) / 100.0)
     with torch.no_grad():
         np.testing.assert_allclose(controller.mcn(x).numpy()[0], a[0], atol=1e-6)
@@ -77,6 +77,19 @@ def _pretrained(config: MCNConfig, tuples, steps: int = 500) -> MuscleCoordinati
 MIRROR_RMS_TOLERANCE = 0.06
 """Mirror check of the briefly trained test MCN: RMS over held-out tuples and muscles of a(x) minus the
 mirror image of a(mirrored x). The fully pre-trained MCN is about 0.01."""
+
+
+@pytest.mark.parametrize("method", [1, 2, 3])
+def test_shipped_controllers_have_the_second_generation_mcn(method):
+    controller = load_controller(ROOT / "trained" / f"method{method}")
+    assert controller.mcn.config == MCNConfig()
+    rng = np.random.default_rng(17)
+    A, b, tau = rng.normal(0, 40, (8, 6, 18)), rng.normal(0, 5, (8, 6)), rng.normal(0, 20, (8, 6))
+    a = NetworkCoordinator(controller.mcn).excitations(A, b, tau)
+    assert a.min() >= 0.0 and a.max() <= 1.0
+    x = torch.from_numpy(np.concatenate([A.reshape(8, -1), b, tau], 1).astype(np.float32) / 100.0)
+    with torch.no_grad():
+        np.testing.assert_allclose(controller.mcn(x).numpy(), a, atol=1e-6)
 
 
 def test_a_briefly_pretrained_mcn_uses_every_muscle_and_is_mirror_symmetric(exact_tuples):

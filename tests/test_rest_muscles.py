@@ -121,7 +121,9 @@ def test_rest_targets_on_hand_made_activations():
     assert not checks["largest_side_difference"]["met"] and checks["sum"]["met"] and not checks["all_met"]
 
 
-def test_rest_muscles_cli_separates_the_objective_from_the_chatter(tmp_path):
+def test_rest_muscles_cli_finds_the_shipped_method1_resting_as_eq7_would(tmp_path):
+    """The first generation's chatter made Eq. 7 spend 2-4 times the static activation at rest; the second
+    generation's desired torques at rest are steady, so the trial's activations are the static solution's."""
     out = tmp_path / "rest.json"
     args = ["rest-muscles", "--controller", "trained/method1", "--seconds", "3", "--out", str(out), "--json"]
     run = subprocess.run([sys.executable, "-m", "engine.cli", *args], capture_output=True, text=True, cwd=ROOT)
@@ -131,13 +133,10 @@ def test_rest_muscles_cli_separates_the_objective_from_the_chatter(tmp_path):
     method1 = result["controllers"]["trained/method1"]
     assert method1["reason"] == "time_limit"
     sums = method1["sum"]
-    # Eq. 7 for the torques that hold method 1's resting posture, or for its mean desired torque, needs a
-    # fraction of what the same solver spends on the chattering torques the PD asks for.
-    assert sums["static_at_resting_pose"] < 0.5 and sums["for_mean_desired_torque"] < 1.0
-    assert sums["mean_of_per_step_solutions"] > 2.0 and sums["trial"] > 2.0
-    assert (
-        method1["activation"]["trial"]["tib_ant_r"] > 0.1 > method1["activation"]["static_at_resting_pose"]["tib_ant_r"]
-    )
+    assert sums["trial"] < 0.5
+    for name in ("for_mean_desired_torque", "mean_of_per_step_solutions", "trial"):
+        assert abs(sums[name] - sums["static_at_resting_pose"]) < 0.03, name
+    assert method1["activation"]["trial"]["tib_ant_r"] < 0.01
 
 
 # ----------------------------------------------------------------------------------------- resting activations
@@ -191,14 +190,15 @@ def short_method1_trials():
     return run_trials(timed, initial, n_envs=2, keep_trajectories=True, full_history=True)
 
 
-def test_shipped_method1_rests_with_chatter_and_a_dead_left_soleus(short_method1_trials):
+def test_shipped_method1_rests_on_both_soleus_without_co_contraction(short_method1_trials):
     from engine.trials.evaluate import summarise
 
     rest = summarise(short_method1_trials)["rest_activation"]
-    assert rest["successes"] == 2 and set(rest["median"]) == set(SIDED_MUSCLE_NAMES)
-    assert rest["median"]["soleus_l"] == 0.0 < rest["median"]["soleus_r"]  # issue 12: its left soleus is dead
-    assert rest["sum_median"] > 2.0 and rest["median"]["tib_ant_r"] > 0.1
-    assert not rest["targets"]["all_met"]
+    median = rest["median"]
+    assert rest["successes"] == 2 and set(median) == set(SIDED_MUSCLE_NAMES)
+    assert median["soleus_l"] > 0.02 and median["soleus_r"] > 0.02  # the first generation's left soleus was 0
+    assert rest["sum_median"] < 1.0 and max(median["tib_ant_r"], median["tib_ant_l"]) < 0.05
+    assert rest["targets"]["largest_side_difference"]["met"]
 
 
 def test_report_plots_the_resting_activations_beside_the_recovery(short_method1_trials):

@@ -5,7 +5,20 @@ from __future__ import annotations
 from datetime import UTC, datetime
 from typing import Any, ClassVar
 
-from sqlalchemy import JSON, Boolean, DateTime, Float, ForeignKey, Integer, MetaData, String, Text, UniqueConstraint
+from sqlalchemy import (
+    JSON,
+    Boolean,
+    DateTime,
+    Float,
+    ForeignKey,
+    Index,
+    Integer,
+    MetaData,
+    String,
+    Text,
+    UniqueConstraint,
+    func,
+)
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 NAMING_CONVENTION = {
@@ -18,6 +31,10 @@ NAMING_CONVENTION = {
 
 JOB_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
 ACTIVE_JOB_STATUSES = ("queued", "running")
+ROLES = ("admin", "clinician")
+"""An admin may also train controllers and manage the clinic's keys; a clinician may not."""
+CONTROLLER_STATUSES = ("ready", "training")
+"""training: a name reserved by a queued or running train job, not yet usable."""
 
 
 def utcnow() -> datetime:
@@ -42,6 +59,7 @@ class User(Base):
     id: Mapped[int] = mapped_column(primary_key=True)
     clinic_id: Mapped[int] = mapped_column(ForeignKey("clinics.id", ondelete="CASCADE"), index=True)
     email: Mapped[str] = mapped_column(String(320), unique=True)
+    role: Mapped[str] = mapped_column(String(16), default="clinician", server_default="clinician")
     created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
     clinic: Mapped[Clinic] = relationship()
 
@@ -91,14 +109,26 @@ class Profile(Base):
 
 
 class Controller(Base):
+    """A shipped controller (clinic_id NULL: every clinic's) or one a clinic trained (only that clinic's).
+
+    A name is unique per owner (shipped names count as every clinic's); a train job reserves its name when it
+    is queued (status "training", job_id) and the row becomes "ready" when the job stores the controller."""
+
     __tablename__ = "controllers"
     id: Mapped[int] = mapped_column(primary_key=True)
-    name: Mapped[str] = mapped_column(String(200), unique=True)
+    clinic_id: Mapped[int | None] = mapped_column(ForeignKey("clinics.id", ondelete="CASCADE"), index=True)
+    name: Mapped[str] = mapped_column(String(200))
     path: Mapped[str] = mapped_column(String(1000))
     sha256: Mapped[str] = mapped_column(String(64))
     metadata_json: Mapped[dict[str, Any]] = mapped_column("metadata", JSON, default=dict)
     shipped: Mapped[bool] = mapped_column(Boolean, default=False)
+    status: Mapped[str] = mapped_column(String(16), default="ready", server_default="ready")
+    job_id: Mapped[int | None] = mapped_column(ForeignKey("jobs.id", ondelete="SET NULL"))
     created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+
+
+# (owner, name) unique, shipped controllers (NULL owner) included: NULLs are distinct in a plain unique key.
+Index("uq_controllers_owner_name", func.coalesce(Controller.clinic_id, 0), Controller.name, unique=True)
 
 
 class Job(Base):

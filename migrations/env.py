@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from alembic import context
 
+from app import service_tables as _service_tables  # noqa: F401  (their tables are part of the metadata)
 from app.core.config import get_settings
 from app.db import make_engine
 from app.models import Base

@@ -59,7 +59,8 @@ def ensure_reference(db: Database, settings: Settings) -> str:
         if pending is not None:
             return f"reference region job #{pending.id} pending"
         choice = RegionSettings(controller=controller.name, strategy="dense", trials=REFERENCE_TRIALS, seed=0)
-        job, _ = queue.submit(session, None, region_job_params(session, settings, choice, reference=True), priority=-1)
+        params = region_job_params(session, settings, choice, reference=True)
+        job, _ = queue.submit(session, None, params, priority=-1)
         # Set after submit, which would otherwise return an earlier (finished or failed) reference job.
         job.idempotency_key = REFERENCE_IDEMPOTENCY_KEY
         return f"queued reference region job #{job.id}"
@@ -97,12 +98,56 @@ def ensure_first_user(db: Database, settings: Settings) -> str:
     with db.write() as session:
         if session.scalar(select(User).limit(1)) is not None:
             return "users: existing"
-        _, key = create_user(session, FIRST_CLINIC, FIRST_EMAIL)
+        _, key = create_user(session, FIRST_CLINIC, FIRST_EMAIL, role="admin")
     path = Path(settings.data_dir) / "first-api-key.txt"
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(key + "\n")
+    path.touch(mode=0o600)
     path.chmod(0o600)
-    return f"first user {FIRST_EMAIL} ({FIRST_CLINIC}); API key (also in {path}): {key}"
+    path.write_text(key + "\n")
+    # The key itself goes to that file only, never to the log.
+    return f"first user {FIRST_EMAIL} ({FIRST_CLINIC}, admin); its API key is in {path} (owner-only)"
+
+
+def backfill_margin_grids(settings: Settings) -> list[int]:
+    """Build and store the margin grid of every region stored without one (imported references, regions
+    stored before grids were): the ids done. `balance serve` runs it in a niced process after start-up."""
+    from app import margin_grids
+    from app.service_tables import MarginGrid
+
+    db = Database(settings.resolved_database_url())
+    done = []
+    try:
+        with db.read() as session:
+            missing = session.execute(
+                select(Region.id, Region.polygons, Region.figures)
+                .outerjoin(MarginGrid, MarginGrid.region_id == Region.id)
+                .where(MarginGrid.region_id.is_(None))
+            ).all()
+        for region_id, polygons, figures in missing:
+            if "br" not in polygons or "omega_per_s" not in figures:
+                continue
+            encoded = margin_grids.encode(margin_grids.build(polygons["br"], figures["omega_per_s"]))
+            with db.write() as session:
+                if session.get(Region, region_id) is not None and session.get(MarginGrid, region_id) is None:
+                    margin_grids.store(session, region_id, encoded)
+                    done.append(region_id)
+    finally:
+        db.dispose()
+    if done:
+        log.info("margin grids built for regions %s", done)
+    return done
+
+
+def run_backfill(settings: Settings) -> None:
+    """Entry point of the spawned back-fill process."""
+    import os
+
+    os.nice(settings.job_niceness)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+    try:
+        backfill_margin_grids(settings)
+    except Exception:
+        log.exception("margin grid back-fill failed")
 
 
 def prepare(settings: Settings) -> list[str]:

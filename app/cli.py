@@ -1,4 +1,4 @@
-"""`balance`: the engine's commands plus the service's (serve, worker, db, users, bench api)."""
+"""`balance`: the engine's commands plus the service's (serve, worker, db, users, keys, bench api)."""
 
 from __future__ import annotations
 
@@ -24,18 +24,25 @@ def _settings(args: argparse.Namespace):
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
+    import multiprocessing as mp
+
     import uvicorn
 
-    from app.bootstrap import prepare
-    from app.jobs.worker import spawn_workers
+    from app.bootstrap import prepare, run_backfill
+    from app.jobs.supervisor import Supervisor
     from app.main import create_app
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     settings = _settings(args)
     for note in prepare(settings):
         print(note, flush=True)
-    workers = spawn_workers(settings, settings.workers)
-    print(f"{len(workers)} worker process(es); listening on http://{settings.host}:{settings.port}", flush=True)
+    backfill = mp.get_context("spawn").Process(target=run_backfill, args=(settings,), name="balance-grids", daemon=True)
+    backfill.start()
+    supervisor = Supervisor(settings, settings.workers).start()
+    print(
+        f"{settings.workers} supervised worker process(es); listening on http://{settings.host}:{settings.port}",
+        flush=True,
+    )
     # uvicorn shuts down on SIGTERM and then re-raises it with the handler it found; the default one would
     # kill this process before the workers are stopped, so the handler found is one that unwinds instead.
     signal.signal(signal.SIGTERM, _exit_on_signal)
@@ -44,10 +51,9 @@ def cmd_serve(args: argparse.Namespace) -> int:
     except SystemExit:
         pass
     finally:
-        for process in workers:
-            process.terminate()  # SIGTERM: each worker stops its running job (re-queued) and exits
-        for process in workers:
-            process.join(timeout=30)
+        supervisor.stop()  # SIGTERM: each worker stops its running job (re-queued) and exits
+        if backfill.is_alive():
+            backfill.terminate()
     return 0
 
 
@@ -91,8 +97,8 @@ def cmd_users_create(args: argparse.Namespace) -> int:
     db = Database(url)
     try:
         with db.write() as session:
-            user, key = create_user(session, args.clinic, args.email)
-            payload = {"clinic": args.clinic, "email": user.email, "api_key": key}
+            user, key = create_user(session, args.clinic, args.email, args.role)
+            payload = {"clinic": args.clinic, "email": user.email, "role": user.role, "api_key": key}
     except ValueError as e:
         raise SystemExit(str(e)) from None
     finally:
@@ -100,7 +106,79 @@ def cmd_users_create(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(payload))
     else:
-        print(f"API key for {user.email} ({args.clinic}), shown once:\n{key}")
+        print(f"API key for {user.email} ({args.clinic}, {user.role}), shown once:\n{key}")
+    return 0
+
+
+def _database(args: argparse.Namespace):
+    from app import migrate
+    from app.db import Database
+
+    url = _settings(args).resolved_database_url()
+    migrate.upgrade(url)
+    return Database(url)
+
+
+def cmd_users_revoke(args: argparse.Namespace) -> int:
+    from app.accounts import revoke_key_id, revoke_user_keys
+
+    db = _database(args)
+    try:
+        with db.write() as session:
+            if args.key_id is not None:
+                done = revoke_key_id(session, args.key_id)
+                if done is None:
+                    raise SystemExit(f"no API key #{args.key_id} (see `balance keys list`)")
+                revoked = [args.key_id] if done else []
+            else:
+                revoked = revoke_user_keys(session, args.email)
+                if revoked is None:
+                    raise SystemExit(f"no user {args.email}")
+    finally:
+        db.dispose()
+    if args.json:
+        print(json.dumps({"revoked": revoked}))
+    else:
+        print(f"revoked keys {revoked} (and their dashboard sessions)" if revoked else "nothing to revoke")
+    return 0
+
+
+def cmd_keys_list(args: argparse.Namespace) -> int:
+    from sqlalchemy import select
+
+    from app.accounts import list_keys
+    from app.models import Clinic
+
+    db = _database(args)
+    try:
+        with db.read() as session:
+            clinic_id = None
+            if args.clinic is not None:
+                clinic_id = session.scalar(select(Clinic.id).where(Clinic.name == args.clinic))
+                if clinic_id is None:
+                    raise SystemExit(f"no clinic {args.clinic!r}")
+            keys = list_keys(session, clinic_id, include_revoked=not args.active)
+    finally:
+        db.dispose()
+    rows = [
+        {
+            "id": k.id,
+            "prefix": k.prefix,
+            "clinic": k.clinic,
+            "email": k.email,
+            "role": k.role,
+            "created_at": k.created_at.isoformat() + "Z",
+            "revoked_at": k.revoked_at.isoformat() + "Z" if k.revoked_at else None,
+        }
+        for k in keys
+    ]
+    if args.json:
+        print(json.dumps(rows))
+        return 0
+    print(f"{'id':>4}  {'prefix':<10}  {'role':<9}  {'revoked':<20}  clinic / email")
+    for r in rows:
+        revoked = r["revoked_at"] or "-"
+        print(f"{r['id']:>4}  {r['prefix']:<10}  {r['role']:<9}  {revoked:<20}  {r['clinic']} / {r['email']}")
     return 0
 
 
@@ -159,9 +237,27 @@ def parser() -> argparse.ArgumentParser:
     create = users.add_parser("create", help="add a user (and the clinic if new); prints a new API key once")
     create.add_argument("--clinic", required=True)
     create.add_argument("--email", required=True)
+    create.add_argument(
+        "--role", choices=("admin", "clinician"), default="clinician", help="admin: may also train and manage keys"
+    )
     create.add_argument("--json", action="store_true")
     _service_options(create)
     create.set_defaults(fn=cmd_users_create)
+    revoke = users.add_parser("revoke", help="revoke a user's keys (or one key); their dashboard sessions end")
+    which = revoke.add_mutually_exclusive_group(required=True)
+    which.add_argument("--email", help="every key of this user")
+    which.add_argument("--key-id", type=engine_cli.int_range(1, 2**63 - 1, "--key-id"), help="one key (keys list)")
+    revoke.add_argument("--json", action="store_true")
+    _service_options(revoke)
+    revoke.set_defaults(fn=cmd_users_revoke)
+
+    keys = sub.add_parser("keys", help="API keys").add_subparsers(dest="keys_command", required=True)
+    listing = keys.add_parser("list", help="every key: id, prefix, clinic, user, role, created, revoked")
+    listing.add_argument("--clinic", help="this clinic's keys only")
+    listing.add_argument("--active", action="store_true", help="unrevoked keys only")
+    listing.add_argument("--json", action="store_true")
+    _service_options(listing)
+    listing.set_defaults(fn=cmd_keys_list)
 
     ba = cli.bench.add_parser("api", help="margin requests per second and latency, and one large batch, over HTTP")
     ba.add_argument("--requests", type=engine_cli.int_range(10, 10**6, "--requests"), default=2000)

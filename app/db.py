@@ -17,6 +17,7 @@ from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
 
 BUSY_TIMEOUT_MS = 30_000
+POOL_SIZE = 16
 
 
 def make_engine(url: str) -> Engine:
@@ -25,7 +26,12 @@ def make_engine(url: str) -> Engine:
         return create_engine(url, pool_pre_ping=True)
     if parsed.database and parsed.database != ":memory:":
         Path(parsed.database).parent.mkdir(parents=True, exist_ok=True)
-    engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": BUSY_TIMEOUT_MS / 1000})
+    # Each request thread holds a connection while it waits on the database's lock (up to BUSY_TIMEOUT_MS):
+    # the pool must not run out before that (a 5 + 10 pool once made 50 concurrent writers 500s). Connections to
+    # a file are cheap, and the threads using them are bounded by the server's thread pool.
+    on_file = bool(parsed.database) and parsed.database != ":memory:"
+    pool = {"pool_size": POOL_SIZE, "max_overflow": -1} if on_file else {}
+    engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": BUSY_TIMEOUT_MS / 1000}, **pool)
 
     @event.listens_for(engine, "connect")
     def _on_connect(dbapi_connection, _record) -> None:

@@ -21,6 +21,19 @@ from typing import Protocol
 
 from engine.cluster import RayCluster, use_cluster
 
+ERROR_CHARS = 300
+
+
+def client_error(e: BaseException) -> str:
+    """What a client sees of an exception: its type and the first line of its message, at most ERROR_CHARS
+    characters; nothing of a database's (their messages carry SQL and parameters). The rest goes to the log."""
+    name = type(e).__name__
+    if type(e).__module__.startswith("sqlalchemy") or "sqlite3" in type(e).__module__:
+        return f"{name} (database error; the server's log has the details)"
+    text = str(e).strip().splitlines()[0] if str(e).strip() else ""
+    text = f"{name}: {text}" if text else name
+    return text if len(text) <= ERROR_CHARS else text[: ERROR_CHARS - 3] + "..."
+
 
 @dataclass(frozen=True)
 class ProgressEvent:
@@ -30,9 +43,15 @@ class ProgressEvent:
 
 @dataclass(frozen=True)
 class Outcome:
-    status: str  # succeeded | failed | cancelled
+    """status: succeeded | failed | cancelled. error: short, for the client; detail: the traceback, for the
+    server's log only. lost: the job process died without an outcome (killed, out of memory, a crash): the
+    job is worth another attempt, unlike one whose task raised."""
+
+    status: str
     result: dict | None = None
     error: str | None = None
+    detail: str | None = None
+    lost: bool = False
 
 
 class JobHandle(Protocol):
@@ -110,7 +129,7 @@ class LocalJobHandle:
                 self._outcome = (
                     Outcome("cancelled", error="terminated after cancel")
                     if self._terminated
-                    else Outcome("failed", error=f"job process exited with code {code} and no result")
+                    else Outcome("failed", error=f"job process died (exit code {code}) with no result", lost=True)
                 )
         if self._outcome is not None:
             self.process.join(timeout=5)
@@ -169,6 +188,6 @@ def _child_main(kind: str, params: dict, events, cancel, niceness: int = 0) -> N
     except SystemExit:
         raise
     except BaseException as e:
-        events.put(("outcome", {"status": "failed", "error": f"{type(e).__name__}: {e}\n{traceback.format_exc()}"}))
+        events.put(("outcome", {"status": "failed", "error": client_error(e), "detail": traceback.format_exc()}))
     events.close()
     events.join_thread()

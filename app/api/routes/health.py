@@ -1,0 +1,51 @@
+"""GET /api/v1/health: whether jobs get done, not only whether the API answers (no key needed)."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel, Field
+
+from app.api.deps import ReadSessionDep, SettingsDep
+from app.jobs import queue
+
+router = APIRouter(tags=["health"])
+
+
+class Health(BaseModel):
+    status: str = Field(description="ok, or degraded (then the answer is 503)")
+    problems: list[str] = Field(description="why it is degraded")
+    workers_alive: int = Field(description="workers heard from within lease_seconds")
+    workers_busy: int
+    queued: int
+    running: int
+    oldest_queued_s: float | None = Field(description="age of the oldest queued job (s)")
+    expired_leases: int = Field(description="running jobs whose worker stopped renewing (being reaped)")
+
+
+@router.get("/health", response_model=Health, responses={503: {"model": Health, "description": "degraded"}})
+def health(session: ReadSessionDep, settings: SettingsDep) -> JSONResponse:
+    """ok while at least one worker is alive and no running job has an expired lease; 503 otherwise."""
+    from sqlalchemy import func, select
+
+    from app.models import Job
+
+    workers = queue.live_workers(session, settings.lease_seconds)
+    counts = dict(session.execute(select(Job.status, func.count()).group_by(Job.status)).all())
+    expired = queue.expired_leases(session)
+    problems = []
+    if not workers:
+        problems.append("no worker is alive: queued jobs will not run")
+    if expired:
+        problems.append(f"{expired} running job(s) with an expired lease")
+    body = Health(
+        status="degraded" if problems else "ok",
+        problems=problems,
+        workers_alive=len(workers),
+        workers_busy=sum(1 for w in workers if w.job_id is not None),
+        queued=counts.get("queued", 0),
+        running=counts.get("running", 0),
+        oldest_queued_s=queue.oldest_queued_age_s(session),
+        expired_leases=expired,
+    )
+    return JSONResponse(body.model_dump(), status_code=503 if problems else 200)

@@ -1,45 +1,110 @@
-"""Controllers known to the service: the shipped ones in trained/*/controller.pt, and trained ones."""
+"""Controllers known to the service: the shipped ones in trained/*/controller.pt (every clinic's), and those a
+clinic trained (that clinic's only). A train job reserves its name when it is queued."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from sqlalchemy import select
+from sqlalchemy import and_, or_, select
 from sqlalchemy.orm import Session
 
 from app.core.errors import InputError
-from app.models import Controller
+from app.models import ACTIVE_JOB_STATUSES, Controller, Job
 from engine.provenance import BASELINE, CONTROLLER_FILE, controller_hash
 
 
-def all_controllers(session: Session) -> list[Controller]:
-    return list(session.scalars(select(Controller).order_by(Controller.name)))
+def _visible(clinic_id: int | None):
+    shipped = Controller.clinic_id.is_(None)
+    return shipped if clinic_id is None else or_(shipped, Controller.clinic_id == clinic_id)
 
 
-def controller_named(session: Session, name: str) -> Controller | None:
-    return session.scalar(select(Controller).where(Controller.name == name))
+def all_controllers(session: Session, clinic_id: int | None = None, ready_only: bool = True) -> list[Controller]:
+    """The shipped controllers and (given a clinic) the clinic's own, by name."""
+    query = select(Controller).where(_visible(clinic_id)).order_by(Controller.name, Controller.clinic_id)
+    if ready_only:
+        query = query.where(Controller.status == "ready")
+    return list(session.scalars(query))
 
 
-def chosen_controller(session: Session, name: str, field: str = "controller") -> Controller:
-    """The registered controller a request names; InputError listing the registered ones otherwise."""
-    row = controller_named(session, name)
+def controller_named(
+    session: Session, name: str, clinic_id: int | None = None, ready_only: bool = True
+) -> Controller | None:
+    """The clinic's own controller of that name, else the shipped one (clinic_id None: shipped only)."""
+    query = select(Controller).where(Controller.name == name, _visible(clinic_id))
+    if ready_only:
+        query = query.where(Controller.status == "ready")
+    return session.scalar(query.order_by(Controller.clinic_id.is_(None)).limit(1))
+
+
+def chosen_controller(
+    session: Session, name: str, clinic_id: int | None = None, field: str = "controller"
+) -> Controller:
+    """The usable controller a request names; InputError listing the ones the clinic may use otherwise."""
+    row = controller_named(session, name, clinic_id)
     if row is None:
-        names = ", ".join(c.name for c in all_controllers(session))
+        names = ", ".join(dict.fromkeys(c.name for c in all_controllers(session, clinic_id)))
         raise InputError(field, f"unknown controller {name!r}", f"one of: {names}")
     return row
 
 
+def reserve_name(session: Session, clinic_id: int, name: str, path: Path, field: str = "name") -> Controller:
+    """Reserve a controller name for a clinic's train job (in the submitting transaction, so that two jobs
+    never both get it). A reservation whose job ended without a controller is released here."""
+    taken = session.scalar(
+        select(Controller).where(
+            Controller.name == name, or_(Controller.clinic_id.is_(None), Controller.clinic_id == clinic_id)
+        )
+    )
+    if taken is not None and taken.status == "training":
+        job = session.get(Job, taken.job_id) if taken.job_id is not None else None
+        if job is not None and job.status in ACTIVE_JOB_STATUSES:
+            raise InputError(field, f"a controller named {name!r} is being trained (job #{job.id})", "an unused name")
+        session.delete(taken)
+        session.flush()
+        taken = None
+    if taken is not None:
+        raise InputError(field, f"a controller named {name!r} exists", "an unused name")
+    row = Controller(clinic_id=clinic_id, name=name, path=str(path), sha256="", shipped=False, status="training")
+    row.metadata_json = {}
+    session.add(row)
+    session.flush()
+    return row
+
+
 def upsert_controller(session: Session, directory: Path, shipped: bool) -> Controller:
-    """Register (or refresh the hash and metadata of) the controller in `directory`."""
+    """Register (or refresh the hash and metadata of) the shipped controller in `directory`."""
     from engine.learn.controller import read_metadata  # torch: only registration needs it, not the API
 
     name = directory.name
     sha = controller_hash(directory)
-    row = controller_named(session, name)
+    row = session.scalar(select(Controller).where(Controller.name == name, Controller.clinic_id.is_(None)))
     if row is None:
         row = Controller(name=name, path=str(directory.resolve()), sha256=sha, shipped=shipped)
         session.add(row)
     row.path, row.sha256, row.metadata_json = str(directory.resolve()), sha, read_metadata(directory)
+    session.flush()
+    return row
+
+
+def register_trained(session: Session, job_id: int, clinic_id: int | None, name: str, directory: Path) -> Controller:
+    """The controller a train job wrote into `directory`, under the name it reserved: ready to use."""
+    from engine.learn.controller import read_metadata
+
+    row = session.scalar(select(Controller).where(Controller.job_id == job_id))
+    if row is None:  # its reservation was released (the job was re-run after it had ended)
+        owner = Controller.clinic_id.is_(None) if clinic_id is None else Controller.clinic_id == clinic_id
+        row = session.scalar(select(Controller).where(and_(Controller.name == name, owner)))
+        if row is not None and row.status == "ready":
+            raise InputError("name", f"a controller named {name!r} exists", "an unused name")
+        if row is None:
+            row = Controller(clinic_id=clinic_id, name=name, shipped=False, job_id=job_id)
+            session.add(row)
+    row.path, row.sha256, row.metadata_json = (
+        str(directory.resolve()),
+        controller_hash(directory),
+        read_metadata(directory),
+    )
+    row.status = "ready"
     session.flush()
     return row
 

@@ -9,9 +9,10 @@ from collections import OrderedDict
 
 import numpy as np
 from shapely.geometry.base import BaseGeometry
-from sqlalchemy import Select, or_, select
-from sqlalchemy.orm import Session
+from sqlalchemy import Select, and_, or_, select
+from sqlalchemy.orm import Session, object_session
 
+from app import margin_grids
 from app.core.errors import NotFoundError
 from app.models import ACTIVE_JOB_STATUSES, Controller, Job, Region
 from app.schemas import AreaComparison, ClinicalSummary, RegionComparison, RegionPublic, RegionSummary
@@ -30,21 +31,35 @@ def clinic_regions(clinic_id: int, subject_id: int | None = None) -> Select:
 
 
 def visible_region(session: Session, clinic_id: int, region_id: int) -> Region:
-    """The clinic's own region, or a healthy reference; NotFoundError for any other."""
-    region = session.scalar(
-        select(Region).where(Region.id == region_id, or_(Region.clinic_id == clinic_id, Region.is_reference.is_(True)))
-    )
+    """The clinic's own region (its own controllers' references included), or a shipped controller's healthy
+    reference; NotFoundError for any other."""
+    shared = and_(Region.is_reference.is_(True), Region.clinic_id.is_(None))
+    region = session.scalar(select(Region).where(Region.id == region_id, or_(Region.clinic_id == clinic_id, shared)))
     if region is None:
         raise NotFoundError("region", region_id)
     return region
 
 
-def reference_region(session: Session, controller: str) -> Region | None:
-    """The newest healthy reference region of the named controller."""
+def reference_region(session: Session, controller: str, clinic_id: int | None = None) -> Region | None:
+    """The newest healthy reference region of the named controller: a shipped one, or (given a clinic) the
+    clinic's own controller of that name."""
+    owners = Controller.clinic_id.is_(None)
+    if clinic_id is not None:
+        owners = or_(owners, Controller.clinic_id == clinic_id)
     return session.scalar(
         select(Region)
         .join(Controller, Region.controller_id == Controller.id)
-        .where(Region.is_reference.is_(True), Controller.name == controller)
+        .where(Region.is_reference.is_(True), Controller.name == controller, owners)
+        .order_by(Controller.clinic_id.is_(None), Region.id.desc())
+        .limit(1)
+    )
+
+
+def reference_of_controller(session: Session, controller_id: int) -> Region | None:
+    """The newest healthy reference region computed with this controller."""
+    return session.scalar(
+        select(Region)
+        .where(Region.is_reference.is_(True), Region.controller_id == controller_id)
         .order_by(Region.id.desc())
         .limit(1)
     )
@@ -61,9 +76,12 @@ def sampling(region: Region) -> dict:
 
 
 def matched_reference_key(region: Region) -> str:
-    """The idempotency key of the job that computes a region's matched healthy reference."""
+    """The idempotency key of the job that computes a region's matched healthy reference (a clinic's own
+    controller's is the clinic's job: its name is the clinic's, not every clinic's)."""
     s = sampling(region)
-    return f"matched-reference-{s['controller']}-{s['strategy']}-{s['trials']}-{s['seed']}"
+    owner = region.controller.clinic_id
+    name = s["controller"] if owner is None else f"clinic{owner}-{s['controller']}"
+    return f"matched-reference-{name}-{s['strategy']}-{s['trials']}-{s['seed']}"
 
 
 def matched_reference(session: Session, region: Region) -> Region | None:
@@ -94,7 +112,7 @@ def pending_matched_reference(session: Session, region: Region) -> Job | None:
 def region_summary(session: Session, region: Region) -> ClinicalSummary:
     """The region read against its matched healthy reference, or (said plainly) against an unmatched one."""
     matched = matched_reference(session, region)
-    reference = matched or reference_region(session, region.controller.name)
+    reference = matched or reference_of_controller(session, region.controller_id)
     pending = pending_matched_reference(session, region) if matched is None else None
     status = "matched" if matched is not None else ("pending" if pending is not None else "missing")
     note = ""
@@ -167,7 +185,26 @@ class MarginCache:
         with self._lock:
             return self.key(region) in self._items
 
+    def _put(self, key: str, margin: RegionMargin) -> None:
+        with self._lock:
+            self._items[key] = margin
+            self._items.move_to_end(key)
+            while len(self._items) > self.size:
+                self._items.popitem(last=False)
+
+    def warm(self, session: Session, region: Region) -> bool:
+        """Load the region's stored grid (built when the region was stored), if it has one and is not cached."""
+        key = self.key(region)
+        if self.ready(region):
+            return True
+        stored = margin_grids.load(session, region.id, region.polygons[MARGIN_POLYGON])
+        if stored is not None:
+            self._put(key, stored)
+        return stored is not None
+
     def get(self, region: Region) -> RegionMargin:
+        """The region's margin: cached, else its stored grid (when the region is still attached to a session),
+        else built here (regions stored without a grid)."""
         key = self.key(region)
         with self._lock:
             if key in self._items:
@@ -180,12 +217,15 @@ class MarginCache:
             with self._lock:
                 if key in self._items:
                     return self._items[key]
-            built = RegionMargin.build(polygon(region, MARGIN_POLYGON), omega_of(region))
+            session = object_session(region)
+            built = None
+            if session is not None and region.id is not None:
+                built = margin_grids.load(session, region.id, region.polygons[MARGIN_POLYGON])
+            if built is None:
+                built = margin_grids.compact(RegionMargin.build(polygon(region, MARGIN_POLYGON), omega_of(region)))
+            self._put(key, built)
             with self._lock:
-                self._items[key] = built
                 self._building.pop(key, None)
-                while len(self._items) > self.size:
-                    self._items.popitem(last=False)
         return built
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from functools import lru_cache
 from pathlib import Path
 
@@ -28,7 +29,34 @@ class Settings(BaseSettings):
     heartbeat_seconds: float = Field(1.0, gt=0, description="how often a worker writes progress and renews its lease")
     poll_seconds: float = Field(0.5, gt=0, description="how often an idle worker looks for queued jobs")
     cancel_grace_seconds: float = Field(5.0, ge=0, description="after a cancel, wait this long before terminating")
-    max_attempts: int = Field(3, ge=1, le=100, description="runs of a job (first + re-queues after lost leases)")
+    max_attempts: int = Field(
+        3, ge=1, le=100, description="runs of a job (the first, and re-runs after its worker or its process died)"
+    )
+    supervise_seconds: float = Field(
+        1.0, gt=0, le=60, description="how often `balance serve` checks its workers (a dead one is replaced)"
+    )
+    db_retry_max_seconds: float = Field(
+        30.0, gt=0, le=600, description="longest pause of a worker between retries while the database fails"
+    )
+    session_seconds: int = Field(12 * 3600, ge=60, le=30 * 86400, description="a dashboard login lasts this long")
+    # Per-clinic quotas: a job beyond them is a 422 naming the field and the allowed range (the queue one: 429).
+    max_active_jobs: int = Field(
+        20, ge=1, le=100_000, description="queued and running jobs a clinic may have at once (more: 429)"
+    )
+    max_trials: int = Field(20_000, ge=10, le=100_000, description="trials of one region or evaluate job")
+    max_sim_workers: int = Field(
+        default_factory=lambda: os.cpu_count() or 1,
+        ge=1,
+        le=64,
+        description="simulation processes one job may ask for (default: the machine's CPU count)",
+    )
+    max_train_iterations: int = Field(5000, ge=1, le=10**6, description="PPO iterations of one train job")
+    max_train_envs: int = Field(
+        64, ge=1, le=65_536, description="environments of one train job (envs_per_worker x sim_workers)"
+    )
+    max_train_pretrain_transitions: int = Field(
+        100_000, ge=1, le=10**7, description="MCN pre-training transitions of one train job"
+    )
     lookup_cache_seconds: float = Field(
         5.0,
         ge=0,

@@ -19,3 +19,7 @@ class NotFoundError(LookupError):
 
     def __init__(self, what: str, key: object):
         super().__init__(f"{what} {key} not found")
+
+
+class QuotaError(InputError):
+    """A request the clinic's quota refuses now (too many unfinished jobs): 429, naming the limit."""

@@ -6,21 +6,40 @@ from pathlib import Path
 
 from sqlalchemy.orm import Session
 
+from app import margin_grids
 from app import regions as views
-from app.controllers import controller_named, upsert_controller
+from app.controllers import controller_named, register_trained
 from app.jobs import queue
 from app.jobs.schemas import RegionJobParams, TrainJobParams, parse_job_params
-from app.models import Job, Region
+from app.models import Controller, Job, Region
 from engine.sim.profiles import MuscleProfile
 
 MATCHED_REFERENCE_PRIORITY = 0  # in turn with the clinics' jobs (the shipped reference's import job is -1)
 
 
+class JobOutcomeError(Exception):
+    """What a job produced cannot be stored; `message` says why, for the client."""
+
+    def __init__(self, message: str):
+        super().__init__(message)
+        self.message = message
+
+
+def _controller(session: Session, job: Job, params: RegionJobParams) -> Controller:
+    controller = session.get(Controller, params.controller_id) if params.controller_id is not None else None
+    if controller is None and params.controller_id is None:  # queued before controllers had owners
+        controller = controller_named(session, params.controller, job.clinic_id)
+    if controller is None:
+        raise JobOutcomeError(f"controller {params.controller!r} is no longer registered")
+    return controller
+
+
 def store_region(session: Session, job: Job, params: RegionJobParams, produced: dict) -> dict:
     payload = produced["region"]
-    controller = controller_named(session, params.controller)
-    if controller is None:
-        raise LookupError(f"controller {params.controller!r} is no longer registered")
+    controller = _controller(session, job, params)
+    current = session.get(Job, job.id)
+    if params.subject_id is not None and (current is None or current.subject_id is None):
+        raise JobOutcomeError("its subject was deleted while the job ran: nothing stored")
     region = Region(
         clinic_id=job.clinic_id,
         subject_id=None if params.reference else job.subject_id,
@@ -36,12 +55,16 @@ def store_region(session: Session, job: Job, params: RegionJobParams, produced: 
     )
     session.add(region)
     session.flush()
+    if produced.get("margin_grid") is not None:
+        margin_grids.store(session, region.id, produced["margin_grid"])
     queue_matched_reference(session, region, params)
     return {"region_id": region.id, "region": f"/api/v1/regions/{region.id}", "figures": payload["figures"]}
 
 
-def store_trained_controller(session: Session, produced: dict) -> dict:
-    controller = upsert_controller(session, Path(produced["controller_dir"]), shipped=False)
+def store_trained_controller(session: Session, job: Job, params: TrainJobParams, produced: dict) -> dict:
+    """The controller the job wrote into its own directory, under the name it reserved."""
+    directory = Path(produced["controller_dir"])
+    controller = register_trained(session, job.id, job.clinic_id, params.name, directory)
     return {"controller": controller.name, "sha256": controller.sha256, "metadata": produced["metadata"]}
 
 
@@ -51,7 +74,7 @@ def store_outcome(session: Session, job: Job, produced: dict) -> dict:
     if isinstance(params, RegionJobParams):
         return store_region(session, job, params, produced)
     if isinstance(params, TrainJobParams):
-        return store_trained_controller(session, produced)
+        return store_trained_controller(session, job, params, produced)
     return produced
 
 
@@ -71,7 +94,9 @@ def queue_matched_reference(session: Session, region: Region, params: RegionJobP
             "profile_version": None,
         }
     )
-    job, _ = queue.submit(session, None, healthy, priority=MATCHED_REFERENCE_PRIORITY)
+    # A clinic's own controller's reference is the clinic's (its region, its job); a shipped one's everyone's.
+    owner = region.controller.clinic_id
+    job, _ = queue.submit(session, owner, healthy, priority=MATCHED_REFERENCE_PRIORITY)
     # Set after submit, which would otherwise return an earlier (finished or failed) job of that key.
     job.idempotency_key = views.matched_reference_key(region)
     return job

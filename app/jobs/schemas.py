@@ -5,13 +5,12 @@ the public job (JobPublic). Defaults, ranges and descriptions of engine settings
 
 from __future__ import annotations
 
-from datetime import datetime
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, computed_field, create_model, field_validator
 
 from app.core.config import DEFAULT_CONTROLLER
-from app.schemas import CONTROLLER_NAME_PATTERN, Strict
+from app.schemas import CONTROLLER_NAME_PATTERN, Id, Strict, UtcDatetime, text
 from engine.learn.config import TrainConfig
 from engine.options import SEED_MAX, api_fields
 from engine.region.config import AdaptiveConfig
@@ -58,20 +57,20 @@ TrainSettings = create_model(
 
 
 class JobBase(Strict):
-    idempotency_key: str | None = Field(
-        None, min_length=1, max_length=200, description="or the Idempotency-Key header; same key, same job"
+    idempotency_key: text(1, 200) | None = Field(None, description="or the Idempotency-Key header; same key, same job")
+    sim_workers: int | None = Field(
+        None, ge=1, le=16, description="simulation processes, in [1, 16] and at most the service's max_sim_workers"
     )
-    sim_workers: int | None = Field(None, ge=1, le=16, description="simulation processes, in [1, 16]")
 
 
 class RegionJobCreate(JobBase, RegionSettings):
     kind: Literal["region"]
-    subject_id: int = Field(ge=1)
+    subject_id: Id
 
 
 class EvaluateJobCreate(JobBase, EvaluateSettings):
     kind: Literal["evaluate"]
-    subject_id: int | None = Field(None, ge=1, description="evaluate with this subject's muscle profile")
+    subject_id: Id | None = Field(None, description="evaluate with this subject's muscle profile")
 
 
 class TrainJobCreate(JobBase, TrainSettings):
@@ -100,6 +99,7 @@ class PinnedSimulation(QueuedJob):
 
     controller_path: str
     controller_sha256: str
+    controller_id: int | None = Field(None, description="the registered controller (jobs queued since 0003)")
     profile: MuscleProfile = Field(default_factory=MuscleProfile)
     profile_id: int | None = None
     profile_version: int | None = None
@@ -154,9 +154,9 @@ class JobPublic(BaseModel):
     error: str | None
     cancel_requested: bool
     idempotency_key: str | None
-    created_at: datetime
-    started_at: datetime | None
-    finished_at: datetime | None
+    created_at: UtcDatetime
+    started_at: UtcDatetime | None
+    finished_at: UtcDatetime | None
 
     @field_validator("params", mode="before")
     @classmethod

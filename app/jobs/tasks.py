@@ -10,7 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from app.jobs.schemas import EvaluateJobParams, RegionJobParams, TrainJobParams, parse_job_params
+from app.jobs.schemas import EvaluateJobParams, PinnedSimulation, RegionJobParams, TrainJobParams, parse_job_params
 
 Progress = Callable[[float, str], None]
 
@@ -19,11 +19,32 @@ class Cancelled(Exception):  # noqa: N818 (a state, not an error)
     pass
 
 
+class ControllerChanged(Exception):  # noqa: N818 (reads as the reason a job failed)
+    """The controller's file is not the one whose hash was pinned when the job was queued."""
+
+
+def verify_pinned(params: PinnedSimulation) -> None:
+    """The job runs the controller it was queued with, or not at all."""
+    from engine.provenance import controller_hash
+
+    try:
+        found = controller_hash(params.controller_path)
+    except OSError:
+        raise ControllerChanged(f"controller {params.controller!r} is missing since the job was queued") from None
+    if found != params.controller_sha256:
+        raise ControllerChanged(
+            f"controller {params.controller!r} changed since the job was queued "
+            f"(sha256 {found[:12]}..., queued with {params.controller_sha256[:12]}...)"
+        )
+
+
 def run_region(params: RegionJobParams, progress: Progress) -> dict:
     """compute_region; returns the region payload and its trials as CSV text (no figure: the service draws
     its own from the stored region)."""
+    from app import margin_grids
     from engine.region.run import compute_region, trials_csv
 
+    verify_pinned(params)
     progress(0.0, f"simulating ({params.strategy})")
     result = compute_region(
         params.controller_path,
@@ -35,13 +56,18 @@ def run_region(params: RegionJobParams, progress: Progress) -> dict:
         adaptive=params.adaptive_config(),
         progress=lambda fraction, message: progress(0.95 * fraction, message),
     )
-    progress(0.97, "writing trials")
-    return {"region": result["json"], "trials_csv": trials_csv(result["trials"])}
+    progress(0.96, "writing trials")
+    csv_text = trials_csv(result["trials"])
+    progress(0.97, "building the margin grid")
+    region = result["json"]
+    grid = margin_grids.build(region["polygons"]["br"], region["figures"]["omega_per_s"])
+    return {"region": region, "trials_csv": csv_text, "margin_grid": margin_grids.encode(grid)}
 
 
 def run_evaluate(params: EvaluateJobParams, progress: Progress) -> dict:
     from engine.trials.evaluate import evaluate
 
+    verify_pinned(params)
     progress(0.0, f"evaluating {params.trials} trials")
     muscles = None if params.profile.is_healthy() else params.profile.muscles()
     return {"evaluation": evaluate(params.controller_path, params.trials, params.seed, params.sim_workers, muscles)}

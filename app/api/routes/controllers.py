@@ -1,25 +1,33 @@
-"""/api/v1/controllers: the shipped and trained controllers regions can be computed with."""
+"""/api/v1/controllers: the shipped controllers and the clinic's own trained ones."""
 
 from __future__ import annotations
 
+from typing import Annotated
+
 from fastapi import APIRouter
+from fastapi import Path as PathParam
 
 from app.api.deps import ClinicDep, ReadSessionDep
 from app.controllers import all_controllers, controller_named
 from app.core.errors import NotFoundError
-from app.schemas import ControllerPublic
+from app.schemas import CONTROLLER_NAME_PATTERN, ControllerPublic
 
 router = APIRouter(prefix="/controllers", tags=["controllers"])
 
 
 @router.get("", response_model=list[ControllerPublic])
 def list_controllers(clinic: ClinicDep, session: ReadSessionDep) -> list[ControllerPublic]:
-    return [ControllerPublic.model_validate(c) for c in all_controllers(session)]
+    """The shipped controllers and the clinic's own (those still training too, with status "training");
+    another clinic's are never listed."""
+    rows = all_controllers(session, clinic.id, ready_only=False)
+    return [ControllerPublic.model_validate(c) for c in rows]
 
 
 @router.get("/{name}", response_model=ControllerPublic)
-def read_controller(name: str, clinic: ClinicDep, session: ReadSessionDep) -> ControllerPublic:
-    row = controller_named(session, name)
+def read_controller(
+    name: Annotated[str, PathParam(pattern=CONTROLLER_NAME_PATTERN)], clinic: ClinicDep, session: ReadSessionDep
+) -> ControllerPublic:
+    row = controller_named(session, name, clinic.id, ready_only=False)
     if row is None:
         raise NotFoundError("controller", name)
     return ControllerPublic.model_validate(row)

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Body, Header, Query, Response, status
+from fastapi import APIRouter, Body, Header, HTTPException, Query, Response, status
 
-from app.api.deps import ClinicDep, PageDep, ReadSessionDep, SettingsDep, WriteSessionDep
+from app.api.deps import CallerDep, ClinicDep, IdPath, PageDep, ReadSessionDep, SettingsDep, WriteSessionDep
 from app.core.errors import InputError
 from app.jobs import queue
 from app.jobs.listing import clinic_jobs, own_job
-from app.jobs.schemas import JobCreate, JobPublic
-from app.jobs.submission import job_params
+from app.jobs.schemas import JobCreate, JobPublic, TrainJobCreate
+from app.jobs.submission import submit
 from app.models import JOB_STATUSES, Job
 from app.pagination import paginate
 from app.schemas import Page
@@ -22,13 +22,16 @@ router = APIRouter(prefix="/jobs", tags=["jobs"])
 @router.post("", status_code=status.HTTP_202_ACCEPTED, response_model=JobPublic)
 def submit_job(
     body: Annotated[JobCreate, Body()],
-    clinic: ClinicDep,
+    caller: CallerDep,
     session: WriteSessionDep,
     settings: SettingsDep,
     response: Response,
     idempotency_key: Annotated[str | None, Header(max_length=200)] = None,
 ) -> JobPublic:
-    """202 with a new job; 200 with the earlier job when the Idempotency-Key (header or field) was used before."""
+    """202 with a new job; 200 with the earlier job when the Idempotency-Key (header or field) was used before.
+    Train jobs need an admin's key (403 otherwise). A clinic with max_active_jobs unfinished jobs gets 429;
+    a job larger than the quotas (trials, sim_workers, training size) a 422 naming the field."""
+    clinic = caller.clinic
     if idempotency_key and body.idempotency_key and idempotency_key != body.idempotency_key:
         raise InputError("idempotency_key", "differs from the Idempotency-Key header")
     key = idempotency_key or body.idempotency_key
@@ -37,7 +40,9 @@ def submit_job(
         if existing is not None:
             response.status_code = status.HTTP_200_OK
             return JobPublic.model_validate(existing)
-    job, _ = queue.submit(session, clinic.id, job_params(session, settings, clinic.id, body), key)
+    if isinstance(body, TrainJobCreate) and not caller.is_admin:
+        raise HTTPException(status.HTTP_403_FORBIDDEN, "training a controller needs an admin's key")
+    job, _ = submit(session, settings, clinic.id, body, key)
     return JobPublic.model_validate(job)
 
 
@@ -53,12 +58,12 @@ def list_jobs(
 
 
 @router.get("/{job_id}", response_model=JobPublic)
-def read_job(job_id: int, clinic: ClinicDep, session: ReadSessionDep) -> JobPublic:
+def read_job(job_id: IdPath, clinic: ClinicDep, session: ReadSessionDep) -> JobPublic:
     return JobPublic.model_validate(own_job(session, clinic.id, job_id))
 
 
 @router.post("/{job_id}/cancel", response_model=JobPublic)
-def cancel_job(job_id: int, clinic: ClinicDep, session: WriteSessionDep) -> JobPublic:
+def cancel_job(job_id: IdPath, clinic: ClinicDep, session: WriteSessionDep) -> JobPublic:
     """Queued: cancelled now. Running: the worker asks the task to stop, then terminates it after a grace period."""
     job = own_job(session, clinic.id, job_id)
     queue.request_cancel(session, job)

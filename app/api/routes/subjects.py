@@ -16,9 +16,9 @@ from app.api.deps import (
     SubjectForUpdateDep,
     WriteSessionDep,
 )
+from app.jobs import queue
 from app.pagination import paginate
-from app.schemas import Page, ProfilePublic, RegionSummary, SubjectCreate, SubjectPublic, SubjectUpdate
-from engine.sim.profiles import MuscleProfile
+from app.schemas import Page, ProfilePublic, RegionSummary, StrictProfile, SubjectCreate, SubjectPublic, SubjectUpdate
 
 router = APIRouter(prefix="/subjects", tags=["subjects"])
 
@@ -41,6 +41,7 @@ def read_subject(subject: SubjectDep) -> SubjectPublic:
 
 @router.patch("/{subject_id}", response_model=SubjectPublic)
 def update_subject(body: SubjectUpdate, subject: SubjectForUpdateDep, session: WriteSessionDep) -> SubjectPublic:
+    """label (not null) and notes (null clears them); fields left out stay."""
     for field, value in body.model_dump(exclude_unset=True).items():
         setattr(subject, field, value)
     session.flush()
@@ -48,7 +49,7 @@ def update_subject(body: SubjectUpdate, subject: SubjectForUpdateDep, session: W
 
 
 @router.put("/{subject_id}/profile", response_model=SubjectPublic)
-def update_profile(body: MuscleProfile, subject: SubjectForUpdateDep, session: WriteSessionDep) -> SubjectPublic:
+def update_profile(body: StrictProfile, subject: SubjectForUpdateDep, session: WriteSessionDep) -> SubjectPublic:
     """A new profile version; regions computed earlier keep the version they used."""
     service.add_profile_version(session, subject, body)
     return SubjectPublic.model_validate(subject)
@@ -61,7 +62,9 @@ def list_profile_versions(subject: SubjectDep) -> list[ProfilePublic]:
 
 @router.delete("/{subject_id}", status_code=status.HTTP_204_NO_CONTENT)
 def delete_subject(subject: SubjectForUpdateDep, session: WriteSessionDep, lookups: LookupsDep) -> Response:
-    """Deletes the subject with its profile versions and regions; its jobs stay (without the subject)."""
+    """Deletes the subject with its profile versions and regions; its queued jobs are cancelled and its running
+    ones stopped (they stay listed, without the subject)."""
+    queue.cancel_subject_jobs(session, subject.id)
     session.delete(subject)
     # Its regions may be cached: forget everything (deletions are rare) once the delete is committed, so that
     # no request in between caches them again.

@@ -1,33 +1,46 @@
-"""The FastAPI application: /api/v1 (JSON, X-API-Key) and the dashboard at /."""
+"""The FastAPI application: /api/v1 (JSON, X-API-Key) and the dashboard at / (session cookie, CSRF tokens)."""
 
 from __future__ import annotations
 
 from contextlib import asynccontextmanager
 
-from fastapi import APIRouter, FastAPI
+from fastapi import APIRouter, Depends, FastAPI
 from fastapi.exceptions import RequestValidationError
+from sqlalchemy.exc import OperationalError
+from sqlalchemy.exc import TimeoutError as PoolTimeout
 
-from app.api.errors import BodySizeLimit, input_error_handler, not_found_handler, validation_exception_handler
-from app.api.routes import controllers, exports, jobs, margins, recordings, regions, subjects
+from app.api import docs, openapi
+from app.api.errors import (
+    BodySizeLimit,
+    database_busy_handler,
+    input_error_handler,
+    not_found_handler,
+    overflow_handler,
+    quota_error_handler,
+    validation_exception_handler,
+)
+from app.api.routes import controllers, exports, health, jobs, keys, margins, recordings, regions, subjects
+from app.api.security_headers import SecurityHeaders
 from app.core.config import Settings, get_settings
-from app.core.errors import InputError, NotFoundError
+from app.core.errors import InputError, NotFoundError, QuotaError
 from app.core.lookups import LookupCache
 from app.db import Database
-from app.web import pages
+from app.web import csrf, pages
 
 API_PREFIX = "/api/v1"
 
 
 def api_router() -> APIRouter:
     router = APIRouter(prefix=API_PREFIX)
-    for module in (subjects, controllers, jobs, margins, regions, recordings, exports):
+    for module in (subjects, controllers, jobs, margins, regions, recordings, exports, keys, health):
         router.include_router(module.router)
-
-    @router.get("/health", tags=["health"])
-    def health() -> dict:
-        return {"status": "ok"}
-
     return router
+
+
+def include_dashboard(app: FastAPI, *routers: APIRouter) -> None:
+    """Dashboard routers: every POST of theirs needs the page's CSRF token (app/web/csrf.py)."""
+    for router in routers:
+        app.include_router(router, dependencies=[Depends(csrf.csrf_protect)])
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -44,16 +57,27 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version="0.1.0",
         description="Balance regions (PBR, BR) of subjects under learned controllers, margins of COM states, jobs.",
         lifespan=lifespan,
+        docs_url=None,
+        redoc_url=None,
     )
     app.state.settings = settings
     app.state.db = Database(settings.resolved_database_url())
     app.state.lookups = LookupCache(settings.lookup_cache_seconds)
     app.add_exception_handler(RequestValidationError, validation_exception_handler)
     app.add_exception_handler(InputError, input_error_handler)
+    app.add_exception_handler(QuotaError, quota_error_handler)
     app.add_exception_handler(NotFoundError, not_found_handler)
+    app.add_exception_handler(OperationalError, database_busy_handler)
+    app.add_exception_handler(PoolTimeout, database_busy_handler)
+    app.add_exception_handler(OverflowError, overflow_handler)
     app.include_router(api_router())
-    app.include_router(pages.router)
+    csrf.install(pages.templates)
+    include_dashboard(app, pages.router)
+    docs.install(app)
+    openapi.install(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(csrf.CsrfCookie)
+    app.add_middleware(SecurityHeaders)
     return app
 
 

@@ -1,30 +1,36 @@
-"""Request dependencies: settings, sessions, the calling clinic (X-API-Key header or login cookie), a page,
-and the clinic's own subject named in the path."""
+"""Request dependencies: settings, sessions, the caller (X-API-Key header, or the dashboard's session cookie on
+reads), roles, a page, ids in paths and queries, and the clinic's own subject named in the path."""
 
 from __future__ import annotations
 
 from collections.abc import Iterator
 from typing import Annotated
 
-from fastapi import Depends, HTTPException, Query, Request, status
+from fastapi import Depends, HTTPException, Path, Query, Request, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.security import APIKeyCookie, APIKeyHeader
 from sqlalchemy.orm import Session
 
-from app.accounts import clinic_for_key
+from app.accounts import Caller, caller_for_key
 from app.core.config import Settings
 from app.core.lookups import LookupCache
 from app.db import Database
 from app.models import Clinic, Subject
 from app.pagination import PAGE_LIMIT_MAX, PAGE_OFFSET_MAX, PageRequest
+from app.schemas import ID_MAX
 from app.security import hash_api_key
 from app.subjects import own_subject
+from app.web import sessions
 
 API_KEY_HEADER = "X-API-Key"
-API_KEY_COOKIE = "balance_api_key"
+SESSION_COOKIE = sessions.SESSION_COOKIE
+SAFE_METHODS = ("GET", "HEAD", "OPTIONS")
 
 header_scheme = APIKeyHeader(name=API_KEY_HEADER, auto_error=False)
-cookie_scheme = APIKeyCookie(name=API_KEY_COOKIE, auto_error=False)
+cookie_scheme = APIKeyCookie(name=SESSION_COOKIE, auto_error=False, description="the dashboard's login (reads only)")
+
+IdPath = Annotated[int, Path(ge=1, le=ID_MAX, description=f"an id, in [1, {ID_MAX}]")]
+IdQuery = Annotated[int, Query(ge=1, le=ID_MAX, description=f"an id, in [1, {ID_MAX}]")]
 
 
 def get_db(request: Request) -> Database:
@@ -60,45 +66,79 @@ ReadSessionDep = Annotated[Session, Depends(read_session, scope="function")]
 WriteSessionDep = Annotated[Session, Depends(write_session, scope="function")]
 
 
-async def clinic_of_key(db: Database, lookups: LookupCache, key: str) -> Clinic | None:
-    """The clinic of an unrevoked key, remembered for lookup_cache_seconds."""
+async def caller_of_key(db: Database, lookups: LookupCache, key: str) -> Caller | None:
+    """The caller of an unrevoked key, remembered for lookup_cache_seconds."""
     cache_key = ("api-key", hash_api_key(key))
-    clinic = lookups.get(cache_key)
-    if clinic is None:
-        clinic = await run_in_threadpool(_clinic_for_key, db, key)
-        if clinic is not None:
-            lookups.put(cache_key, clinic)
-    return clinic
+    caller = lookups.get(cache_key)
+    if caller is None:
+        caller = await run_in_threadpool(_caller_for_key, db, key)
+        if caller is not None:
+            lookups.put(cache_key, caller)
+    return caller
 
 
-def _clinic_for_key(db: Database, key: str) -> Clinic | None:
+def _caller_for_key(db: Database, key: str) -> Caller | None:
     with db.read() as session:
-        return clinic_for_key(session, key)
+        return caller_for_key(session, key)
 
 
-async def current_clinic(
+async def caller_of_session(request: Request, db: Database, lookups: LookupCache, token: str) -> Caller | None:
+    """The caller of a live dashboard session (remembered for lookup_cache_seconds; logout forgets it at once);
+    the session's row is kept in request.state.dashboard_session for the CSRF check and the form token."""
+    found = await sessions.lookup(db, lookups, token)
+    if found is None:
+        return None
+    request.state.dashboard_session = found
+    return found.caller
+
+
+async def current_caller(
+    request: Request,
     db: DbDep,
     lookups: LookupsDep,
     header_key: Annotated[str | None, Depends(header_scheme)],
-    cookie_key: Annotated[str | None, Depends(cookie_scheme)],
-) -> Clinic:
-    key = header_key or cookie_key
-    if not key:
-        raise HTTPException(status.HTTP_401_UNAUTHORIZED, f"missing API key: send the {API_KEY_HEADER} header")
-    clinic = await clinic_of_key(db, lookups, key)
-    if clinic is None:
-        raise HTTPException(status.HTTP_401_UNAUTHORIZED, "unknown or revoked API key")
-    return clinic
+    session_token: Annotated[str | None, Depends(cookie_scheme)],
+) -> Caller:
+    """X-API-Key, or the dashboard's session cookie for reads (GET): a write with the cookie alone could come
+    from another site's form, so it needs the header."""
+    if header_key:
+        caller = await caller_of_key(db, lookups, header_key)
+        if caller is None:
+            raise HTTPException(status.HTTP_401_UNAUTHORIZED, "unknown or revoked API key")
+        return caller
+    if session_token and request.method in SAFE_METHODS:
+        caller = await caller_of_session(request, db, lookups, session_token)
+        if caller is not None:
+            return caller
+        raise HTTPException(status.HTTP_401_UNAUTHORIZED, "dashboard session expired or logged out")
+    raise HTTPException(status.HTTP_401_UNAUTHORIZED, f"missing API key: send the {API_KEY_HEADER} header")
+
+
+CallerDep = Annotated[Caller, Depends(current_caller)]
+
+
+def current_clinic(caller: CallerDep) -> Clinic:
+    return caller.clinic
+
+
+def admin_caller(caller: CallerDep) -> Caller:
+    if not caller.is_admin:
+        raise HTTPException(status.HTTP_403_FORBIDDEN, "this needs an admin's key (your role: clinician)")
+    return caller
 
 
 async def logged_in_clinic(
-    db: DbDep, lookups: LookupsDep, cookie_key: Annotated[str | None, Depends(cookie_scheme)]
+    request: Request, db: DbDep, lookups: LookupsDep, session_token: Annotated[str | None, Depends(cookie_scheme)]
 ) -> Clinic | None:
-    """The dashboard's caller, from the login cookie; None sends the page to the login form."""
-    return await clinic_of_key(db, lookups, cookie_key) if cookie_key else None
+    """The dashboard's caller, from the session cookie; None sends the page to the login form."""
+    if not session_token:
+        return None
+    caller = await caller_of_session(request, db, lookups, session_token)
+    return caller.clinic if caller is not None else None
 
 
 ClinicDep = Annotated[Clinic, Depends(current_clinic)]
+AdminDep = Annotated[Caller, Depends(admin_caller)]
 LoggedInClinicDep = Annotated[Clinic | None, Depends(logged_in_clinic)]
 
 QUERY_RANGES = {"limit": f"[1, {PAGE_LIMIT_MAX}]", "offset": f"[0, {PAGE_OFFSET_MAX}]"}
@@ -114,11 +154,11 @@ def page_request(
 PageDep = Annotated[PageRequest, Depends(page_request)]
 
 
-def subject_read(subject_id: int, clinic: ClinicDep, session: ReadSessionDep) -> Subject:
+def subject_read(subject_id: IdPath, clinic: ClinicDep, session: ReadSessionDep) -> Subject:
     return own_subject(session, clinic.id, subject_id)
 
 
-def subject_write(subject_id: int, clinic: ClinicDep, session: WriteSessionDep) -> Subject:
+def subject_write(subject_id: IdPath, clinic: ClinicDep, session: WriteSessionDep) -> Subject:
     return own_subject(session, clinic.id, subject_id)
 
 

@@ -15,6 +15,7 @@ from typing import Annotated, Any
 import plotly
 import plotly.offline
 from fastapi import APIRouter, Form, Request, UploadFile
+from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from fastapi.templating import Jinja2Templates
 from pydantic import ValidationError
@@ -22,7 +23,16 @@ from sqlalchemy.orm import Session
 
 from app import margins_input
 from app import regions as views
-from app.api.deps import API_KEY_COOKIE, DbDep, LoggedInClinicDep, LookupsDep, SettingsDep, clinic_of_key
+from app.api.deps import (
+    SESSION_COOKIE,
+    DbDep,
+    IdPath,
+    IdQuery,
+    LoggedInClinicDep,
+    LookupsDep,
+    SettingsDep,
+    caller_of_key,
+)
 from app.controllers import all_controllers
 from app.core.config import DEFAULT_CONTROLLER
 from app.core.errors import InputError, NotFoundError
@@ -33,15 +43,14 @@ from app.jobs.schemas import RegionJobCreate, RegionSettings
 from app.jobs.submission import job_params
 from app.models import ACTIVE_JOB_STATUSES, Clinic
 from app.pagination import PAGE_LIMIT_MAX, PageRequest
-from app.schemas import SubjectPublic, field_bounds
+from app.schemas import ID_MAX, SubjectPublic, field_bounds
 from app.subjects import own_subject, subjects_page
-from app.web import figures
+from app.web import figures, sessions
 
 PLOTLY_JS_ROUTE = f"/static/plotly-{plotly.__version__}.min.js"
 SHOWN_STATES = 200  # rows of a margins answer shown in its table (the plot shows them all)
 RECENT_JOBS = 10
 OMEGA_WITHOUT_REGIONS = 3.0  # draws the LIP limits of a subject that has no region (and no reference) yet
-LOGIN_SECONDS = 12 * 3600
 _TRIALS = RegionSettings.model_fields["trials"]
 TRIALS_INPUT = {"default": _TRIALS.default, **dict(zip(("min", "max"), field_bounds(_TRIALS), strict=True))}
 """The region form's trials input: the API's default and range."""
@@ -87,19 +96,34 @@ def home(request: Request, db: DbDep, clinic: LoggedInClinicDep) -> HTMLResponse
 
 @router.post("/login")
 async def login(
-    request: Request, db: DbDep, lookups: LookupsDep, api_key: Annotated[str, Form(max_length=200)]
+    request: Request,
+    db: DbDep,
+    lookups: LookupsDep,
+    settings: SettingsDep,
+    api_key: Annotated[str, Form(max_length=200)],
 ) -> Response:
-    if await clinic_of_key(db, lookups, api_key) is None:
+    """The key opens a server-side session (the cookie holds an opaque token, never the key); the form's
+    CSRF token was checked before this runs (app/web/csrf.py)."""
+    caller = await caller_of_key(db, lookups, api_key)
+    if caller is None:
         return render(request, "login.html", 401, error="unknown or revoked API key")
+    token, _ = await run_in_threadpool(sessions.open_session, db, caller, settings.session_seconds)
     response = to_login()
-    response.set_cookie(API_KEY_COOKIE, api_key, httponly=True, samesite="strict", max_age=LOGIN_SECONDS)
+    secure = request.url.scheme == "https"
+    response.set_cookie(
+        SESSION_COOKIE, token, httponly=True, samesite="strict", secure=secure, max_age=settings.session_seconds
+    )
     return response
 
 
 @router.post("/logout")
-def logout() -> Response:
+async def logout(request: Request, db: DbDep, lookups: LookupsDep) -> Response:
+    """The session row is deleted: the cookie is worth nothing from now on, wherever a copy of it is."""
+    token = request.cookies.get(SESSION_COOKIE)
+    if token:
+        await run_in_threadpool(sessions.close_session, db, lookups, token)
     response = to_login()
-    response.delete_cookie(API_KEY_COOKIE)
+    response.delete_cookie(SESSION_COOKIE)
     return response
 
 
@@ -154,7 +178,7 @@ def _state_rows(margins: dict) -> list[dict]:
 
 
 @router.get("/subjects/{subject_id}", response_class=HTMLResponse)
-def read_subject_page(request: Request, subject_id: int, db: DbDep, clinic: LoggedInClinicDep) -> Response:
+def read_subject_page(request: Request, subject_id: IdPath, db: DbDep, clinic: LoggedInClinicDep) -> Response:
     if clinic is None:
         return to_login()
     return subject_page(request, db, clinic, subject_id)
@@ -163,11 +187,11 @@ def read_subject_page(request: Request, subject_id: int, db: DbDep, clinic: Logg
 @router.post("/subjects/{subject_id}/query", response_class=HTMLResponse)
 def query_states(
     request: Request,
-    subject_id: int,
+    subject_id: IdPath,
     db: DbDep,
     settings: SettingsDep,
     clinic: LoggedInClinicDep,
-    region_id: Annotated[int, Form(ge=1)],
+    region_id: Annotated[int, Form(ge=1, le=ID_MAX)],
     states: Annotated[str, Form(max_length=5_000_000)] = "",
     file: UploadFile | None = None,
 ) -> Response:
@@ -190,7 +214,7 @@ def query_states(
 @router.post("/subjects/{subject_id}/jobs")
 def submit_region_job(
     request: Request,
-    subject_id: int,
+    subject_id: IdPath,
     db: DbDep,
     settings: SettingsDep,
     clinic: LoggedInClinicDep,
@@ -215,7 +239,7 @@ def submit_region_job(
 
 
 @router.get("/compare", response_class=HTMLResponse)
-def compare_page(request: Request, db: DbDep, clinic: LoggedInClinicDep, a: int, b: int) -> Response:
+def compare_page(request: Request, db: DbDep, clinic: LoggedInClinicDep, a: IdQuery, b: IdQuery) -> Response:
     if clinic is None:
         return to_login()
     try:

@@ -15,12 +15,38 @@ from app.recordings.form import SUBJECT_FIELDS, allowed, as_422
 from app.schemas import MarginsRequest
 from engine.recordings import bds
 from engine.recordings.platform import RecordingError
-from engine.recordings.table import SEPARATORS, read_table
+from engine.recordings.table import SEPARATORS, read_table, separator_of, split
 from engine.recordings.trace import METHODS, Subject, com_trace
 
 CSV_COLUMNS = ("time", "com_x", "com_v")
 SIMULATOR_COLUMNS = ("time_s", "com_x_m", "com_v_m_s")  # balance simulate's com.csv
 STATE_SEPARATORS = re.compile(r"\s*[,;]\s*|\s+")  # a comma or semicolon (with any blanks around it), or blanks
+PLAIN_NUMBERS = re.compile(r"^[0-9eE+\-.,;\t ]*$")
+"""What a table's data line may hold: ASCII digits, signs, points, exponents, separators. Python's float()
+also reads "1_0" (as 10) and other scripts' digits; a clinic's table means neither."""
+
+
+def check_table(text: str, field: str = "file") -> None:
+    """A table's header names each column once, and its data lines hold plain numbers (InputError naming the
+    line otherwise); read_table then reads the numbers."""
+    lines = [(n, line) for n, line in enumerate(text.splitlines(), start=1) if line.strip()]
+    if not lines:
+        return
+    try:
+        columns = split(lines[0][1], separator_of(lines[0][1]))
+    except RecordingError as e:
+        raise as_422(e) from None
+    repeated = sorted({c for c in columns if columns.count(c) > 1})
+    if repeated:
+        raise InputError(field, f"the header names column(s) {repeated} more than once", "each column once")
+    for n, line in lines[1:]:
+        if not PLAIN_NUMBERS.match(line) and not _only_non_finite(line):
+            raise InputError(field, f"line {n}: not a plain number (digits, sign, point, exponent)", SEPARATORS)
+
+
+def _only_non_finite(line: str) -> bool:
+    """Lines with nan or inf: read_table names them as non-finite (a clearer message than 'not plain')."""
+    return bool(re.fullmatch(r"[0-9eE+\-.,;\t naNifIty]*", line))
 
 
 def from_request(body: MarginsRequest) -> tuple[np.ndarray, np.ndarray | None]:
@@ -35,6 +61,7 @@ def from_csv(
     text: str, max_rows: int, subject: Subject | None = None, method: str = METHODS[0]
 ) -> tuple[np.ndarray, np.ndarray]:
     """(states (N, 2), time (N,)) of an uploaded table: a COM trajectory, or a BDS recording's COM trace."""
+    check_table(text)
     try:
         columns, values = read_table(text, max_rows)
         if bds.looks_like_bds(columns):

@@ -1,27 +1,60 @@
 """Request and response bodies (those of jobs: app/jobs/schemas.py). Every number is range-checked and finite;
-descriptions state the ranges."""
+descriptions state the ranges. Request bodies are strict: a number is a JSON number (not "0.1", not true),
+text is valid Unicode (no lone surrogates), ids fit the database's 64-bit integers; timestamps in answers are
+UTC with their zone."""
 
 from __future__ import annotations
 
-from datetime import datetime
+from datetime import UTC, datetime
 from typing import Annotated, Any, Generic, Literal, TypeVar
 
 import annotated_types
 from pydantic import (
+    AfterValidator,
     BaseModel,
     ConfigDict,
     Field,
+    StringConstraints,
     computed_field,
+    field_validator,
     model_validator,
 )
 from pydantic.fields import FieldInfo
+from pydantic_core import PydanticCustomError
 
 from engine.sim.profiles import MuscleProfile
 
 T = TypeVar("T")
+ID_MAX = 2**63 - 1
+"""The largest id: SQLite's and PostgreSQL's 64-bit signed integers."""
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
-Name = Annotated[str, Field(min_length=1, max_length=200)]
 CONTROLLER_NAME_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,99}$"
+
+
+def _unicode_text(value: str) -> str:
+    try:
+        value.encode("utf-8")
+    except UnicodeEncodeError:
+        raise PydanticCustomError("unicode_text", "text must be valid Unicode (it holds a lone surrogate)") from None
+    return value
+
+
+def _as_utc(value: datetime) -> datetime:
+    return value if value.tzinfo is not None else value.replace(tzinfo=UTC)
+
+
+def text(min_length: int | None = None, max_length: int | None = None) -> Any:
+    """Free text a client sends, of these lengths; stored, so it must encode as UTF-8."""
+    return Annotated[
+        str, StringConstraints(min_length=min_length, max_length=max_length), AfterValidator(_unicode_text)
+    ]
+
+
+Text = text()
+Name = text(1, 200)
+Id = Annotated[int, Field(ge=1, le=ID_MAX, description=f"an id, in [1, {ID_MAX}]")]
+UtcDatetime = Annotated[datetime, AfterValidator(_as_utc)]
+"""A stored (naive UTC) timestamp, answered with its zone: 2026-12-21T10:00:00+00:00."""
 
 
 def field_bounds(field: FieldInfo) -> tuple[float | None, float | None]:
@@ -36,7 +69,15 @@ def field_bounds(field: FieldInfo) -> tuple[float | None, float | None]:
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    """A request body: unknown fields and loosely typed values ("0.1" for a number, true for 1) are 422s."""
+
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+
+class StrictProfile(MuscleProfile):
+    """MuscleProfile as a request body: the engine's model, with strict numbers."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, title="MuscleProfile")
 
 
 class Page(BaseModel, Generic[T]):
@@ -51,13 +92,20 @@ class Page(BaseModel, Generic[T]):
 
 class SubjectCreate(Strict):
     label: Name = Field(description="the clinic's own identifier for the subject (1 to 200 characters)")
-    notes: str | None = Field(None, max_length=10_000)
-    profile: MuscleProfile = Field(default_factory=MuscleProfile)
+    notes: text(max_length=10_000) | None = None
+    profile: StrictProfile = Field(default_factory=StrictProfile)
 
 
 class SubjectUpdate(Strict):
-    label: Name | None = None
-    notes: str | None = Field(None, max_length=10_000)
+    label: Name | None = Field(None, description="may be left out, not null")
+    notes: text(max_length=10_000) | None = Field(None, description="null clears the notes")
+
+    @field_validator("label", mode="before")
+    @classmethod
+    def _label_not_null(cls, value: Any) -> Any:
+        if value is None:
+            raise PydanticCustomError("not_null", "label cannot be null (leave it out to keep it)")
+        return value
 
 
 class ProfilePublic(BaseModel):
@@ -66,7 +114,7 @@ class ProfilePublic(BaseModel):
     version: int
     profile: MuscleProfile = Field(validation_alias="data")
     digest: str
-    created_at: datetime
+    created_at: UtcDatetime
 
     @computed_field
     @property
@@ -80,7 +128,7 @@ class SubjectPublic(BaseModel):
     id: int
     label: str
     notes: str | None
-    created_at: datetime
+    created_at: UtcDatetime
     profile: ProfilePublic = Field(validation_alias="current_profile")
 
 
@@ -94,8 +142,9 @@ class ControllerPublic(BaseModel):
     name: str
     sha256: str
     shipped: bool
+    status: str = Field(description="ready, or training: the name is reserved by a train job still running")
     metadata: dict[str, Any] = Field(validation_alias="metadata_json")
-    created_at: datetime
+    created_at: UtcDatetime
 
 
 # ---- regions and margins ----------------------------------------------------------------------------------
@@ -109,7 +158,7 @@ class RegionSummary(BaseModel):
     strategy: str
     is_reference: bool
     job_id: int | None
-    created_at: datetime
+    created_at: UtcDatetime
     pbr_area: float | None
     br_area: float | None
     links: dict[str, str]
@@ -166,7 +215,7 @@ class RegionComparison(BaseModel):
     comparisons: list[AreaComparison]
 
 
-State = tuple[FiniteFloat, FiniteFloat]
+State = Annotated[list[FiniteFloat], Field(min_length=2, max_length=2, description="[x m, v m/s]")]
 
 
 class Trajectory(Strict):

@@ -1,9 +1,11 @@
-"""422 bodies that name the field and its allowed range, 404 for rows a clinic cannot see; the request-size
-limit."""
+"""422 bodies that name the field and its allowed range, 404 for rows a clinic cannot see, 429 for a full
+quota, 503 while the database is locked; the request-size limit. What is echoed of the input is made valid
+Unicode first (a lone surrogate in a JSON string must not crash the answer)."""
 
 from __future__ import annotations
 
 import json
+import logging
 import math
 from typing import Any, get_args
 
@@ -12,10 +14,12 @@ from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel
+from sqlalchemy.exc import OperationalError
+from sqlalchemy.exc import TimeoutError as PoolTimeout
 
 from app import schemas
 from app.api.deps import QUERY_RANGES
-from app.core.errors import InputError, NotFoundError
+from app.core.errors import InputError, NotFoundError, QuotaError
 from app.jobs import schemas as job_schemas
 from engine.sim.profiles import MuscleProfile
 
@@ -48,6 +52,35 @@ FIELD_RANGES = (
 )
 
 
+log = logging.getLogger("balance.api")
+DB_BUSY_RETRY_S = 5
+
+
+def valid_text(value: Any) -> Any:
+    """value with every string (and dict key) made encodable: lone surrogates become U+FFFD."""
+    if isinstance(value, str):
+        try:
+            value.encode("utf-8")
+        except UnicodeEncodeError:
+            return value.encode("utf-8", "surrogatepass").decode("utf-8", "replace")
+        return value
+    if isinstance(value, dict):
+        return {valid_text(k): valid_text(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [valid_text(v) for v in value]
+    return value
+
+
+def _ctx_range(error: dict) -> str | None:
+    """ "[lo, hi]" from a pydantic error's context (ge, gt, le, lt), for fields FIELD_RANGES does not list."""
+    ctx = error.get("ctx") or {}
+    lo = ctx.get("ge", ctx.get("gt"))
+    hi = ctx.get("le", ctx.get("lt"))
+    if lo is None and hi is None:
+        return None
+    return f"[{lo if lo is not None else '-inf'}, {hi if hi is not None else 'inf'}]"
+
+
 def field_path(loc: tuple | list) -> str:
     parts = [str(p) for p in loc if p not in ("body", "query", "path", "header")]
     out = ""
@@ -61,6 +94,8 @@ def describe(error: dict) -> dict:
     names = [p for p in loc if isinstance(p, str) and p not in ("body", "query", "path", "header")]
     field = field_path(loc)
     allowed = (FIELD_RANGES.get(".".join(names[-2:])) or FIELD_RANGES.get(names[-1])) if names else None
+    if allowed is None:
+        allowed = _ctx_range(error)
     if allowed is None and error.get("type") == "finite_number":
         allowed = "finite numbers"
     message = f"{field}: {error.get('msg', 'invalid')}"
@@ -78,15 +113,46 @@ def describe(error: dict) -> dict:
 
 
 async def validation_exception_handler(request: Request, exc: RequestValidationError) -> JSONResponse:
-    return JSONResponse(status_code=422, content=jsonable_encoder({"detail": [describe(e) for e in exc.errors()]}))
+    detail = [describe(valid_text(e)) for e in exc.errors()]
+    return JSONResponse(status_code=422, content=valid_text(jsonable_encoder({"detail": detail})))
 
 
-async def input_error_handler(request: Request, exc: InputError) -> JSONResponse:
+def _input_detail(exc: InputError) -> dict:
     loc = ["body", *exc.field.split(".")]
     detail = {"loc": loc, "field": exc.field, "msg": str(exc), "type": "value_error"}
     if exc.allowed:
         detail["allowed"] = exc.allowed
-    return JSONResponse(status_code=422, content={"detail": [detail]})
+    return valid_text(detail)
+
+
+async def input_error_handler(request: Request, exc: InputError) -> JSONResponse:
+    return JSONResponse(status_code=422, content={"detail": [_input_detail(exc)]})
+
+
+async def quota_error_handler(request: Request, exc: QuotaError) -> JSONResponse:
+    return JSONResponse(status_code=429, content={"detail": [_input_detail(exc)]}, headers={"Retry-After": "60"})
+
+
+async def database_busy_handler(request: Request, exc: Exception) -> JSONResponse:
+    """A database locked longer than its busy timeout, or unreachable: 503 with Retry-After, not a 500 (the
+    error itself, with its SQL, goes to the log only)."""
+    if isinstance(exc, OperationalError | PoolTimeout):
+        log.warning("%s %s: database unavailable: %s", request.method, request.url.path, exc)
+        return JSONResponse(
+            status_code=503,
+            content={"detail": "the database is busy or unavailable: retry shortly"},
+            headers={"Retry-After": str(DB_BUSY_RETRY_S)},
+        )
+    raise exc
+
+
+async def overflow_handler(request: Request, exc: OverflowError) -> JSONResponse:
+    """A number the database cannot hold that no field's range caught: still a 422, never a 500."""
+    log.warning("%s %s: %s", request.method, request.url.path, exc)
+    detail = {"loc": ["body"], "field": "body", "msg": "a number is out of range", "type": "overflow"}
+    return JSONResponse(
+        status_code=422, content={"detail": [{**detail, "allowed": f"[-{schemas.ID_MAX}, {schemas.ID_MAX}]"}]}
+    )
 
 
 async def not_found_handler(request: Request, exc: NotFoundError) -> JSONResponse:

@@ -5,6 +5,7 @@ from __future__ import annotations
 from starlette.datastructures import FormData
 
 from app.core.errors import InputError
+from app.margins_input import check_table
 from app.recordings.form import form_number, form_text
 from engine.recordings import bds
 from engine.recordings.c3d import AXES, read_c3d_bytes
@@ -42,4 +43,6 @@ def read_upload(content: bytes, options: dict, max_rows: int) -> PlatformRecordi
     """The recording in an upload's bytes (RecordingError when it is not one)."""
     if options["format"] == "c3d":
         return read_c3d_bytes(content, options["platform"], options["ap_axis"], options["anterior"])
-    return bds.read_bds(content.decode("utf-8-sig", errors="replace"), max_rows)
+    text = content.decode("utf-8-sig", errors="replace")
+    check_table(text)
+    return bds.read_bds(text, max_rows)

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from datetime import datetime
 from typing import Any
 
 from pydantic import BaseModel, Field
+
+from app.schemas import UtcDatetime
 
 
 class RecordingSummary(BaseModel):
@@ -24,7 +25,7 @@ class RecordingSummary(BaseModel):
     figures: dict[str, Any] = Field(
         description="weighed_mass_kg; per COM method the mean, sd, min and max of x_m and v_m_s; rms difference"
     )
-    created_at: datetime
+    created_at: UtcDatetime
     region_id: int | None = Field(None, description="the region the margins are against")
     margins: dict[str, dict[str, Any]] | None = Field(
         None, description="per COM method: fraction_inside, min_margin_m and its time, first_exit_time_s"

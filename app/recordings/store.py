@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+from datetime import UTC
 
 import numpy as np
 from sqlalchemy import func, select
@@ -115,7 +116,7 @@ def summary_body(row: Recording, region_id: int | None, region: RegionMargin | N
         "duration_s": row.duration_s,
         "reader": row.reader,
         "figures": row.figures,
-        "created_at": row.created_at,
+        "created_at": row.created_at.replace(tzinfo=UTC),
         "region_id": region_id,
         "margins": margins,
         "links": {"self": base, "margins_csv": f"{base}/margins.csv"},

@@ -6,12 +6,14 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query
 from fastapi.responses import JSONResponse
+from pydantic import Field
 from sqlalchemy import or_, select
 
 from app import regions as views
 from app.api.deps import ClinicDep, DbDep, PageDep
 from app.models import Region
 from app.regions_geojson import MEDIA_TYPE, POLYGONS, feature_collection
+from app.schemas import ID_MAX
 
 router = APIRouter(tags=["exports"])
 
@@ -21,8 +23,11 @@ def regions_geojson(
     clinic: ClinicDep,
     db: DbDep,
     page: PageDep,
-    region_id: Annotated[list[int] | None, Query(description="these regions only (repeat the parameter)")] = None,
-    subject_id: Annotated[int | None, Query(ge=1, description="this subject's regions only")] = None,
+    region_id: Annotated[
+        list[Annotated[int, Field(ge=1, le=ID_MAX)]] | None,
+        Query(max_length=500, description="these regions only (repeat the parameter)"),
+    ] = None,
+    subject_id: Annotated[int | None, Query(ge=1, le=ID_MAX, description="this subject's regions only")] = None,
     polygon: Annotated[Literal["all", *POLYGONS], Query(description="which polygon of each region")] = "all",
     reference: Annotated[bool, Query(description="add the healthy reference regions")] = False,
 ) -> JSONResponse:

@@ -14,7 +14,7 @@ from pydantic import ValidationError
 
 from app import margins_input
 from app import regions as views
-from app.api.deps import ClinicDep, DbDep, LookupsDep, SettingsDep
+from app.api.deps import ClinicDep, DbDep, IdPath, LookupsDep, SettingsDep
 from app.core.errors import InputError
 from app.core.lookups import LookupCache
 from app.db import Database
@@ -32,7 +32,7 @@ less than the hop to a worker thread); larger ones, and a region's first request
 REQUEST_BODY = {
     "required": True,
     "content": {
-        "application/json": {"schema": MarginsRequest.model_json_schema(ref_template="#/components/schemas/{model}")},
+        "application/json": {"schema": {"$ref": "#/components/schemas/MarginsRequest"}},  # app/api/openapi.py
         "multipart/form-data": {
             "schema": {
                 "type": "object",
@@ -69,13 +69,16 @@ async def _parse(request: Request, max_states: int):
         return margins_input.from_csv((await request.body()).decode("utf-8-sig", errors="replace"), max_states)
     try:
         raw = json.loads(await request.body())  # stdlib json: reads NaN, so the validator can name the field
+    except RecursionError:
+        raise InputError("body", "JSON nested too deeply", "at most a few hundred levels") from None
     except ValueError as e:
-        raise InputError("body", f"invalid JSON ({e})") from None
+        raise InputError("body", f"invalid JSON ({str(e)[:200]})") from None
     if isinstance(raw, dict):
-        for field in ("states", "time"):
-            items = raw.get(field) if field == "states" else (raw.get("trajectory") or {}).get("time")
-            if isinstance(items, list):
-                margins_input.check_count(len(items), max_states, "states" if field == "states" else "trajectory")
+        states, trajectory = raw.get("states"), raw.get("trajectory")
+        if isinstance(states, list):
+            margins_input.check_count(len(states), max_states, "states")
+        if isinstance(trajectory, dict) and isinstance(trajectory.get("time"), list):
+            margins_input.check_count(len(trajectory["time"]), max_states, "trajectory")
     try:
         body = MarginsRequest.model_validate(raw)
     except ValidationError as e:
@@ -85,7 +88,7 @@ async def _parse(request: Request, max_states: int):
 
 @router.post("/{region_id}/margins", response_model=MarginsResponse, openapi_extra={"requestBody": REQUEST_BODY})
 async def region_margins(
-    region_id: int, request: Request, clinic: ClinicDep, db: DbDep, settings: SettingsDep, lookups: LookupsDep
+    region_id: IdPath, request: Request, clinic: ClinicDep, db: DbDep, settings: SettingsDep, lookups: LookupsDep
 ) -> Response:
     """JSON {"states": [[x, v], ...]} or {"trajectory": {"time", "com_x", "com_v"}}, or a CSV (upload or body), or
     a BDS recording (upload, with the form fields mass_kg and ankle_ap_m; its COM trace by `method`).
@@ -106,7 +109,7 @@ async def region_margins(
     openapi_extra={"requestBody": REQUEST_BODY},
 )
 async def region_margins_csv(
-    region_id: int, request: Request, clinic: ClinicDep, db: DbDep, settings: SettingsDep, lookups: LookupsDep
+    region_id: IdPath, request: Request, clinic: ClinicDep, db: DbDep, settings: SettingsDep, lookups: LookupsDep
 ) -> PlainTextResponse:
     """The margins of the same inputs as CSV, one row per state: time_s (for a trajectory), com_x_m, com_v_m_s,
     recoverable (1/0), margin_m, xcom_m, mos_toe_m, mos_heel_m, inside_lip (1/0). It can be sent back as is."""
@@ -120,15 +123,19 @@ async def _region(db: Database, lookups: LookupCache, clinic_id: int, region_id:
     """The region (a clinic's own or a reference), remembered for lookup_cache_seconds."""
     key = ("region", clinic_id, region_id)
     region = lookups.get(key)
-    if region is None:
+    if region is None or not views.margin_cache.ready(region):  # a region read again warms its margin grid
         region = await run_in_threadpool(_load_region, db, clinic_id, region_id)
         lookups.put(key, region)
     return region
 
 
 def _load_region(db: Database, clinic_id: int, region_id: int) -> Region:
+    """The region, with its stored margin grid loaded into the cache (a region stored without one is built
+    on its first request)."""
     with db.read() as session:
-        return views.visible_region(session, clinic_id, region_id)
+        region = views.visible_region(session, clinic_id, region_id)
+        views.margin_cache.warm(session, region)
+        return region
 
 
 def _answer(region: Region, states: np.ndarray, time: np.ndarray | None) -> bytes:

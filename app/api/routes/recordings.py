@@ -13,7 +13,7 @@ from sqlalchemy.orm import Session
 
 from app import regions as views
 from app import subjects as subject_service
-from app.api.deps import ClinicDep, DbDep, PageDep, SettingsDep
+from app.api.deps import ClinicDep, DbDep, IdPath, PageDep, SettingsDep
 from app.core.errors import InputError, NotFoundError
 from app.db import Database
 from app.margins_csv import margins_csv
@@ -22,7 +22,7 @@ from app.recordings.form import as_422, form_text, subject_from_form, subject_pr
 from app.recordings.models import Recording
 from app.recordings.reading import FORMATS, read_upload, reader_options
 from app.recordings.schemas import RecordingDetail, RecordingSummary
-from app.schemas import Page
+from app.schemas import ID_MAX, Page
 from engine.recordings.platform import RecordingError
 from engine.recordings.trace import METHODS, com_traces
 from engine.region.margins import RegionMargin
@@ -50,7 +50,7 @@ UPLOAD_BODY = {
     },
 }
 Method = Literal[METHODS]  # type: ignore[valid-type]
-RegionQuery = Annotated[int | None, Query(ge=1, description="margins against this region (its BR)")]
+RegionQuery = Annotated[int | None, Query(ge=1, le=ID_MAX, description="margins against this region (its BR)")]
 
 
 @router.post(
@@ -60,7 +60,7 @@ RegionQuery = Annotated[int | None, Query(ge=1, description="margins against thi
     openapi_extra={"requestBody": UPLOAD_BODY},
 )
 async def upload_recording(
-    subject_id: int, request: Request, clinic: ClinicDep, db: DbDep, settings: SettingsDep
+    subject_id: IdPath, request: Request, clinic: ClinicDep, db: DbDep, settings: SettingsDep
 ) -> Response:
     """A BDS or C3D recording of the subject standing on a force platform (multipart: file, mass_kg, ankle_ap_m,
     optional height_m, label, format; for C3D platform, ap_axis, anterior). Both COM traces are computed and
@@ -95,7 +95,7 @@ async def upload_recording(
 
 @router.get("/{subject_id}/recordings", response_model=Page[RecordingSummary])
 def list_recordings(
-    subject_id: int, clinic: ClinicDep, db: DbDep, page: PageDep, region_id: RegionQuery = None
+    subject_id: IdPath, clinic: ClinicDep, db: DbDep, page: PageDep, region_id: RegionQuery = None
 ) -> Response:
     """The subject's recordings, newest first; with region_id, each method's margins summary against it."""
     with db.read() as session:
@@ -111,8 +111,8 @@ def list_recordings(
 
 @router.get("/{subject_id}/recordings/{recording_id}", response_model=RecordingDetail)
 def read_recording(
-    subject_id: int,
-    recording_id: int,
+    subject_id: IdPath,
+    recording_id: IdPath,
     clinic: ClinicDep,
     db: DbDep,
     region_id: RegionQuery = None,
@@ -129,11 +129,11 @@ def read_recording(
 
 @router.get("/{subject_id}/recordings/{recording_id}/margins.csv", response_class=PlainTextResponse)
 def read_recording_margins_csv(
-    subject_id: int,
-    recording_id: int,
+    subject_id: IdPath,
+    recording_id: IdPath,
     clinic: ClinicDep,
     db: DbDep,
-    region_id: Annotated[int, Query(ge=1, description="margins against this region (its BR)")],
+    region_id: Annotated[int, Query(ge=1, le=ID_MAX, description="margins against this region (its BR)")],
     method: Annotated[Method, Query(description="COM method")] = METHODS[0],
 ) -> PlainTextResponse:
     """One COM trace's margins against a region as CSV (the columns of POST /regions/{id}/margins.csv)."""

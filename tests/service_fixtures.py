@@ -29,9 +29,26 @@ def migrated_database(settings: Settings) -> Database:
     return db
 
 
-def new_key(db: Database, clinic: str, email: str) -> str:
+def new_key(db: Database, clinic: str, email: str, role: str = "admin") -> str:
     with db.write() as session:
-        return create_user(session, clinic, email)[1]
+        return create_user(session, clinic, email, role)[1]
+
+
+def csrf_token(html: str) -> str:
+    """The CSRF token of a dashboard page's forms."""
+    return html.split('name="csrf_token" value="')[1].split('"')[0]
+
+
+def login(client, key: str):
+    """Log a TestClient into the dashboard as a browser would: the login page's token, then the form."""
+    token = csrf_token(client.get("/").text)
+    return client.post("/login", data={"api_key": key, "csrf_token": token}, follow_redirects=False)
+
+
+def post_form(client, path: str, data: dict, page: str = "/", **kwargs):
+    """A dashboard form POST with the token of the page it is on (as the browser sends it)."""
+    token = csrf_token(client.get(page).text)
+    return client.post(path, data={**data, "csrf_token": token}, **kwargs)
 
 
 def square_geojson(x0: float, x1: float, v0: float, v1: float) -> dict:

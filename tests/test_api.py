@@ -13,8 +13,10 @@ from service_fixtures import (
     ROOT,
     insert_shipped_region,
     insert_square_region,
+    login,
     migrated_database,
     new_key,
+    post_form,
     settings_for,
 )
 from sqlalchemy import delete, func, select
@@ -430,13 +432,16 @@ def test_dashboard_forms_without_a_browser(service):
     client, _, keys = service
     sid = client.post("/api/v1/subjects", json={"label": "Dash"}, headers=auth(keys["a"])).json()["id"]
     assert "api_key" in client.get("/").text  # the login form
-    assert client.post("/login", data={"api_key": "bk_wrong"}).status_code == 401
-    logged_in = client.post("/login", data={"api_key": keys["a"]}, follow_redirects=False)
+    assert post_form(client, "/login", {"api_key": "bk_wrong"}).status_code == 401
+    logged_in = login(client, keys["a"])
     assert logged_in.status_code == 303 and "httponly" in logged_in.headers["set-cookie"].lower()
+    assert keys["a"] not in logged_in.headers["set-cookie"]  # the cookie is a session token, not the key
     assert f"/subjects/{sid}" in client.get("/").text
-    queued = client.post(
+    queued = post_form(
+        client,
         f"/subjects/{sid}/jobs",
-        data={"controller": "method1", "strategy": "adaptive", "trials": 100},
+        {"controller": "method1", "strategy": "adaptive", "trials": 100},
+        page=f"/subjects/{sid}",
         follow_redirects=False,
     )
     assert queued.status_code == 303
@@ -456,20 +461,22 @@ def test_dashboard_escapes_what_clinics_typed_and_names_what_it_cannot_find(serv
     sid = client.post("/api/v1/subjects", json={"label": label}, headers=auth(keys["a"])).json()["id"]
     others = insert_square_region(db, None, None)  # a reference: every clinic sees it
     _, b_region = subject_with_square_region(client, db, auth(keys["b"]))
-    client.post("/login", data={"api_key": keys["a"]})
+    login(client, keys["a"])
     for page in (client.get("/").text, client.get(f"/subjects/{sid}").text):
         assert label not in page and "&lt;script&gt;alert(1)&lt;/script&gt;" in page
     # Another clinic's region is not found, on the compare page and in a margins query alike.
     missing = client.get(f"/compare?a={others}&b={b_region}")
     assert missing.status_code == 404 and f"region {b_region} not found" in missing.text
     assert client.get(f"/compare?a={others}&b={others}").status_code == 200
-    queried = client.post(f"/subjects/{sid}/query", data={"region_id": b_region, "states": "0, 0"})
+    page = f"/subjects/{sid}"
+    queried = post_form(client, f"/subjects/{sid}/query", {"region_id": b_region, "states": "0, 0"}, page)
     assert queried.status_code == 200 and f"region {b_region} not found" in queried.text
-    typo = client.post(f"/subjects/{sid}/query", data={"region_id": others, "states": "0, zero"})
+    typo = post_form(client, f"/subjects/{sid}/query", {"region_id": others, "states": "0, zero"}, page)
     assert "states: line 1: expected &#39;x, v&#39;" in typo.text
-    answered = client.post(f"/subjects/{sid}/query", data={"region_id": others, "states": "0, 0\n0.2, 0"})
+    answered = post_form(client, f"/subjects/{sid}/query", {"region_id": others, "states": "0, 0\n0.2, 0"}, page)
     assert f"Margins against region #{others} (2 states)" in answered.text
-    too_many = client.post(f"/subjects/{sid}/jobs", data={"controller": "method1", "strategy": "dense", "trials": 5})
+    form = {"controller": "method1", "strategy": "dense", "trials": 5}
+    too_many = post_form(client, f"/subjects/{sid}/jobs", form, page)
     assert too_many.status_code == 200 and "trials: Input should be greater than or equal to 10" in too_many.text
     assert client.get("/subjects/999999").status_code == 404
     client.cookies.clear()

@@ -88,3 +88,26 @@ def insert_shipped_region(
     payload = json.loads((directory / "region.json").read_text())
     fields = {k: payload[k] for k in ("strategy", "polygons", "figures", "provenance")}
     return insert_region(db, "method1", clinic_id=clinic_id, subject_id=subject_id, is_reference=reference, **fields)
+
+
+def children_of(pid: int) -> list[int]:
+    """The live processes whose parent is pid (from /proc)."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(entry.name))
+    return out
+
+
+def alive(pid: int) -> bool:
+    """Running (not gone, not a zombie)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"

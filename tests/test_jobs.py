@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 from service_fixtures import ROOT, migrated_database, new_key, settings_for
+from sqlalchemy import select
 
 from app.main import create_app
 from app.models import Job
@@ -280,3 +281,52 @@ def test_stopping_the_service_stops_its_workers_and_requeues_the_running_job(tmp
         if serve.poll() is None:
             os.killpg(serve.pid, signal.SIGKILL)
         db.dispose()
+
+
+def test_two_clinics_train_the_same_name_and_each_gets_its_own_controller(service):
+    """Clinics A and B both train `shared1`: two controllers, two directories, each clinic sees only its own,
+    B's seed is B's, and A's file is untouched by B's job (it once resumed A's checkpoint and overwrote it)."""
+    from engine.provenance import controller_hash
+
+    client, workers = service
+    if not any(p.poll() is None for p in workers.processes):
+        workers.start()
+    db = migrated_database(client.app.state.settings)
+    keys = {"A": client.headers["X-API-Key"], "B": new_key(db, "Clinic J2", "j2@example.org")}
+    tiny = {"iterations": 1, "envs_per_worker": 2, "mcn_pretrain_transitions": 64, "mcn_pretrain_steps": 2}
+    jobs = {}
+    for clinic, seed in (("A", 1), ("B", 2)):
+        body = {"kind": "train", "name": "shared1", "method": 2, "seed": seed, **tiny}
+        r = client.post("/api/v1/jobs", json=body, headers={"X-API-Key": keys[clinic]})
+        assert r.status_code == 202, r.text
+        jobs[clinic] = r.json()["id"]
+    done = {}
+    deadline = time.monotonic() + 900
+    while len(done) < 2:
+        assert time.monotonic() < deadline, done
+        for clinic, job_id in jobs.items():
+            job = client.get(f"/api/v1/jobs/{job_id}", headers={"X-API-Key": keys[clinic]}).json()
+            if job["status"] not in ("queued", "running"):
+                done[clinic] = job
+        time.sleep(0.5)
+    for clinic in ("A", "B"):
+        assert done[clinic]["status"] == "succeeded", done[clinic]["error"]
+        assert done[clinic]["result"]["controller"] == "shared1"
+        assert done[clinic]["result"]["metadata"]["train_config"]["seed"] == (1 if clinic == "A" else 2)
+    assert done["A"]["result"]["sha256"] != done["B"]["result"]["sha256"]
+    with db.read() as session:
+        from app.models import Controller
+
+        rows = {c.clinic_id: c for c in session.scalars(select(Controller).where(Controller.name == "shared1"))}
+        stored = {session.get(Job, jobs[c]).clinic_id: c for c in jobs}
+    assert len(rows) == 2 and len({r.path for r in rows.values()}) == 2
+    for clinic_id, row in rows.items():
+        clinic = stored[clinic_id]
+        assert row.status == "ready" and row.sha256 == done[clinic]["result"]["sha256"]
+        assert controller_hash(row.path) == row.sha256  # A's file is still A's after B's job
+        assert row.path.endswith(f"job-{jobs[clinic]}")
+    for clinic in ("A", "B"):
+        listed = client.get("/api/v1/controllers", headers={"X-API-Key": keys[clinic]}).json()
+        mine = [c for c in listed if c["name"] == "shared1"]
+        assert len(mine) == 1 and mine[0]["sha256"] == done[clinic]["result"]["sha256"]
+    db.dispose()

@@ -86,7 +86,8 @@ def _wait_healthy(base: str, process: subprocess.Popen, timeout: float = 90) -> 
         if process.poll() is not None:
             raise RuntimeError("server exited during start-up")
         try:
-            if httpx.get(f"{base}/api/v1/health", timeout=1).status_code == 200:
+            # 503: up, but no worker alive yet (or none started): the API answers all the same.
+            if httpx.get(f"{base}/api/v1/health", timeout=1).status_code in (200, 503):
                 return
         except httpx.HTTPError:
             pass

@@ -5,6 +5,8 @@ areas are not these."""
 
 from __future__ import annotations
 
+from datetime import UTC
+
 from app import regions as views
 from app.models import Region
 
@@ -24,7 +26,7 @@ def feature(region: Region, name: str) -> dict:
         "controller": region.controller.name,
         "strategy": region.strategy,
         "is_reference": region.is_reference,
-        "created_at": region.created_at.isoformat(),
+        "created_at": region.created_at.replace(tzinfo=UTC).isoformat(),
     }
     figures = {k: v for k, v in region.figures.items() if k not in properties}
     return {

@@ -78,7 +78,7 @@ def server(tmp_path_factory):
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
         try:
-            if httpx.get(f"{base}/api/v1/health", timeout=1).status_code == 200:
+            if httpx.get(f"{base}/api/v1/health", timeout=1).status_code in (200, 503):  # 503: no workers (0 here)
                 break
         except httpx.HTTPError:
             time.sleep(0.3)

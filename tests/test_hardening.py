@@ -451,3 +451,47 @@ def test_health_says_degraded_without_a_live_worker(service):
     up = client.get("/api/v1/health").json()
     assert up["status"] == "ok" and up["workers_alive"] == 1 and up["queued"] == 1
     assert up["oldest_queued_s"] is not None and up["oldest_queued_s"] >= 0 and up["expired_leases"] == 0
+
+
+# ---- the command line: keys list, users revoke; the first key stays out of the log ----------------------
+
+
+def test_keys_list_and_users_revoke_from_the_command_line(tmp_path, capsys):
+    from app.cli import main
+
+    settings = settings_for(tmp_path)
+    db = migrated_database(settings)
+    key = new_key(db, "Clinic C", "c@example.org", role="clinician")
+    new_key(db, "Clinic D", "d@example.org")
+    data = ["--data-dir", str(settings.data_dir)]
+    assert main(["keys", "list", "--json", *data]) == 0
+    listed = json.loads(capsys.readouterr().out)
+    assert [(k["clinic"], k["email"], k["role"], k["revoked_at"]) for k in listed] == [
+        ("Clinic C", "c@example.org", "clinician", None),
+        ("Clinic D", "d@example.org", "admin", None),
+    ]
+    assert all(key not in json.dumps(k) for k in listed) and listed[0]["prefix"] == key[:10]
+    assert main(["users", "revoke", "--email", "c@example.org", "--json", *data]) == 0
+    assert json.loads(capsys.readouterr().out) == {"revoked": [listed[0]["id"]]}
+    assert main(["keys", "list", "--active", "--clinic", "Clinic C", "--json", *data]) == 0
+    assert json.loads(capsys.readouterr().out) == []
+    assert main(["users", "revoke", "--key-id", str(listed[1]["id"]), "--json", *data]) == 0
+    assert json.loads(capsys.readouterr().out) == {"revoked": [listed[1]["id"]]}
+    with TestClient(create_app(settings)) as client:
+        assert client.get("/api/v1/subjects", headers=auth(key)).status_code == 401
+    db.dispose()
+
+
+def test_the_first_key_goes_to_its_file_only(tmp_path):
+    from app.bootstrap import ensure_first_user
+
+    settings = settings_for(tmp_path)
+    db = migrated_database(settings)
+    note = ensure_first_user(db, settings)
+    path = settings.data_dir / "first-api-key.txt"
+    key = path.read_text().strip()
+    assert key.startswith("bk_") and key not in note and str(path) in note
+    assert path.stat().st_mode & 0o777 == 0o600
+    with TestClient(create_app(settings)) as client:  # an admin: may list the keys
+        assert client.get("/api/v1/keys", headers=auth(key)).status_code == 200
+    db.dispose()

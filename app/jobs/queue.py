@@ -12,7 +12,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 
-from sqlalchemy import and_, delete, func, literal, select, update
+from sqlalchemy import and_, delete, func, literal, literal_column, select, update
 from sqlalchemy.orm import Session
 
 from app.db import Database
@@ -57,7 +57,7 @@ def next_job_id():
     """The next job to run: highest priority first; then the clinic (the service's own jobs count as one)
     with the fewest running jobs, then the one served least recently; then that clinic's oldest job. One
     clinic's backlog never holds back another's job for more than one turn of a worker."""
-    owner = func.coalesce(Job.clinic_id, 0)
+    owner = func.coalesce(Job.clinic_id, literal_column("0"))  # inline: PostgreSQL's GROUP BY must match it
     running = (
         select(owner.label("owner"), func.count().label("n")).where(Job.status == "running").group_by(owner).subquery()
     )

@@ -41,10 +41,10 @@ def verify_pinned(params: PinnedSimulation) -> None:
 def run_region(params: RegionJobParams, progress: Progress) -> dict:
     """compute_region; returns the region payload and its trials as CSV text (no figure: the service draws
     its own from the stored region)."""
+    verify_pinned(params)
     from app import margin_grids
     from engine.region.run import compute_region, trials_csv
 
-    verify_pinned(params)
     progress(0.0, f"simulating ({params.strategy})")
     result = compute_region(
         params.controller_path,
@@ -65,9 +65,9 @@ def run_region(params: RegionJobParams, progress: Progress) -> dict:
 
 
 def run_evaluate(params: EvaluateJobParams, progress: Progress) -> dict:
+    verify_pinned(params)
     from engine.trials.evaluate import evaluate
 
-    verify_pinned(params)
     progress(0.0, f"evaluating {params.trials} trials")
     muscles = None if params.profile.is_healthy() else params.profile.muscles()
     return {"evaluation": evaluate(params.controller_path, params.trials, params.seed, params.sim_workers, muscles)}

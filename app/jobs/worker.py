@@ -14,7 +14,8 @@ import socket
 import time
 import uuid
 
-from sqlalchemy.exc import DBAPIError, IntegrityError, SQLAlchemyError
+from sqlalchemy.exc import DisconnectionError, InterfaceError, OperationalError, SQLAlchemyError
+from sqlalchemy.exc import TimeoutError as PoolTimeout
 
 from app.core.config import Settings
 from app.db import Database
@@ -33,9 +34,7 @@ def worker_id() -> str:
 
 def transient(error: BaseException) -> bool:
     """A database error worth waiting out (locked, unreachable), not a wrong statement or a broken row."""
-    if isinstance(error, IntegrityError):
-        return False
-    return isinstance(error, DBAPIError | SQLAlchemyError)
+    return isinstance(error, OperationalError | InterfaceError | DisconnectionError | PoolTimeout)
 
 
 class Backoff:

@@ -141,7 +141,13 @@ ClinicDep = Annotated[Clinic, Depends(current_clinic)]
 AdminDep = Annotated[Caller, Depends(admin_caller)]
 LoggedInClinicDep = Annotated[Clinic | None, Depends(logged_in_clinic)]
 
-QUERY_RANGES = {"limit": f"[1, {PAGE_LIMIT_MAX}]", "offset": f"[0, {PAGE_OFFSET_MAX}]"}
+ID_PARAMETERS = ("subject_id", "job_id", "region_id", "recording_id", "key_id", "a", "b")
+QUERY_RANGES = {
+    "limit": f"[1, {PAGE_LIMIT_MAX}]",
+    "offset": f"[0, {PAGE_OFFSET_MAX}]",
+    **{name: f"[1, {ID_MAX}]" for name in ID_PARAMETERS},
+}
+"""The allowed ranges of path and query parameters, named in their 422s."""
 
 
 def page_request(

@@ -82,7 +82,7 @@ def run(examples: int, tmp: Path, seed_data: bool = True) -> FuzzReport:
                 )
                 @given(case=operation.as_strategy(generation_mode=mode))
                 def call(case) -> None:
-                    response = case.call(headers=headers)
+                    response = case.call(headers=headers, timeout=600)  # a loaded machine is slow, not broken
                     report.requests += 1
                     report.statuses[response.status_code] = report.statuses.get(response.status_code, 0) + 1
                     degraded = case.path.endswith("/health") and response.status_code == 503  # as documented

@@ -47,7 +47,7 @@ def fuzz_app(tmp: Path):
     return app, db, key
 
 
-def run(examples: int, tmp: Path, seed_data: bool = True) -> FuzzReport:
+def run(examples: int, tmp: Path, seed_data: bool = True, progress: bool = False) -> FuzzReport:
     app, db, key = fuzz_app(tmp)
     headers = {"X-API-Key": key}
     schema = schemathesis.openapi.from_asgi("/openapi.json", app)
@@ -102,6 +102,13 @@ def run(examples: int, tmp: Path, seed_data: bool = True) -> FuzzReport:
                     call()
                 except Unsatisfiable:
                     report.unsatisfiable.append(f"{operation.method.upper()} {operation.path} ({mode.value})")
+                if progress:
+                    print(
+                        f"{operation.method.upper()} {operation.path} {mode.value}: {report.requests} requests, "
+                        f"{len(report.server_errors)} 5xx, {round(time.monotonic() - started)} s",
+                        file=sys.stderr,
+                        flush=True,
+                    )
     db.dispose()
     report.seconds = round(time.monotonic() - started, 1)
     return report
@@ -112,7 +119,7 @@ def main() -> int:
     parser.add_argument("--examples", type=int, default=400, help="generated requests per operation and mode")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        report = run(args.examples, Path(tmp))
+        report = run(args.examples, Path(tmp), progress=True)
     print(json.dumps(report.__dict__, indent=1, default=str))
     return 1 if report.server_errors else 0
 

@@ -206,8 +206,8 @@ def test_kills_and_a_long_write_lock_lose_no_job(tmp_path):
         for seed, pair in evaluations.items():
             assert len(pair) == 2 and pair[0] == pair[1], seed  # the same result a quiet run gives
             assert pair[0]["trials"] == 2 and pair[0]["seed"] == seed
-        with serve.db.read() as session:
-            regions = list(session.scalars(select(Region)))
+        with serve.db.read() as session:  # the shipped reference imported at start has no job
+            regions = list(session.scalars(select(Region).where(Region.job_id.is_not(None))))
         region_jobs = [j for j in jobs if j.kind == "region"]
         assert sorted(r.job_id for r in regions) == sorted(j.id for j in region_jobs)  # one region per job
         assert len(region_jobs) == 3  # two of the subject's, and their matched healthy reference (queued once)

@@ -75,7 +75,7 @@ def server(tmp_path_factory):
         stderr=subprocess.STDOUT,
     )
     base = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 300  # a loaded machine takes minutes to import torch and MuJoCo
+    deadline = time.monotonic() + 900  # a loaded machine takes minutes to import torch and MuJoCo
     while time.monotonic() < deadline:
         try:
             if httpx.get(f"{base}/api/v1/health", timeout=1).status_code in (200, 503):  # 503: no workers (0 here)

@@ -8,6 +8,7 @@ from fastapi import APIRouter, Depends, FastAPI
 from fastapi.exceptions import RequestValidationError
 from sqlalchemy.exc import OperationalError
 from sqlalchemy.exc import TimeoutError as PoolTimeout
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app.api import docs, openapi
 from app.api.errors import (
@@ -17,6 +18,7 @@ from app.api.errors import (
     not_found_handler,
     overflow_handler,
     quota_error_handler,
+    unreadable_body_handler,
     validation_exception_handler,
 )
 from app.api.routes import controllers, exports, health, jobs, keys, margins, recordings, regions, subjects
@@ -70,6 +72,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_exception_handler(OperationalError, database_busy_handler)
     app.add_exception_handler(PoolTimeout, database_busy_handler)
     app.add_exception_handler(OverflowError, overflow_handler)
+    app.add_exception_handler(StarletteHTTPException, unreadable_body_handler)
     app.include_router(api_router())
     csrf.install(pages.templates)
     include_dashboard(app, pages.router)

@@ -1,13 +1,11 @@
 """A region's margin grid (engine.region.margins.RegionMargin) as stored with the region: built once, by the
 job that computed the region (or when a reference is imported), so that no margin request waits for it.
 
-The grid is kept as float32 everywhere (stored, and built on demand for regions stored without one): 7 MB
-rather than 14 for a healthy region's, and within 1e-7 relative of the float64 one; near the boundary, where a
-margin's sign is decided, RegionMargin answers from the polygon itself, not the grid."""
+The grid is stored as it is built (float64, C order): a healthy 10,000-trial region's is 989 x 914 nodes, 7.2
+MB, so that margins from a stored grid are the margins built on demand, bit for bit (float32 would halve that
+and move margins by about 1e-9 m)."""
 
 from __future__ import annotations
-
-import dataclasses
 
 import numpy as np
 import shapely
@@ -17,18 +15,11 @@ from app.service_tables import MarginGrid
 from engine.region.geometry import from_geojson, scale_velocity
 from engine.region.margins import RegionMargin
 
-GRID_DTYPE = np.float32
-
-
-def compact(margin: RegionMargin) -> RegionMargin:
-    """The margin with its grid as GRID_DTYPE."""
-    if margin.grid.dtype == GRID_DTYPE:
-        return margin
-    return dataclasses.replace(margin, grid=np.ascontiguousarray(margin.grid, dtype=GRID_DTYPE))
+GRID_DTYPE = np.float64
 
 
 def build(br_geojson: dict, omega: float) -> RegionMargin:
-    return compact(RegionMargin.build(from_geojson(br_geojson), omega))
+    return RegionMargin.build(from_geojson(br_geojson), omega)
 
 
 def encode(margin: RegionMargin) -> dict:

@@ -222,7 +222,7 @@ class MarginCache:
             if session is not None and region.id is not None:
                 built = margin_grids.load(session, region.id, region.polygons[MARGIN_POLYGON])
             if built is None:
-                built = margin_grids.compact(RegionMargin.build(polygon(region, MARGIN_POLYGON), omega_of(region)))
+                built = RegionMargin.build(polygon(region, MARGIN_POLYGON), omega_of(region))
             self._put(key, built)
             with self._lock:
                 self._building.pop(key, None)

@@ -40,7 +40,7 @@ class WorkerRecord(Base):
 
 class MarginGrid(Base):
     """A region's signed-distance grid (engine.region.margins.RegionMargin), built when the region is stored,
-    so that its first margin request is as fast as the rest. grid: float32, C order, shape (nx, ny)."""
+    so that its first margin request is as fast as the rest. grid: float64, C order, shape (nx, ny)."""
 
     __tablename__ = "margin_grids"
     region_id: Mapped[int] = mapped_column(ForeignKey("regions.id", ondelete="CASCADE"), primary_key=True)

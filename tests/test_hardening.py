@@ -138,7 +138,7 @@ def test_odd_margins_bodies_are_422(service):
     nested = client.post(url, content=deep, headers=h)
     assert detail(nested)["field"] == "body" and "nested too deeply" in detail(nested)["msg"]
     for path in ("/api/v1/subjects", "/api/v1/jobs"):
-        assert client.post(path, content=deep, headers=h).status_code in (400, 422)
+        assert detail(client.post(path, content=deep, headers=h))["field"] == "body"
 
 
 def test_bad_tables_are_422(service):

@@ -11,11 +11,13 @@ from typing import Any, get_args
 
 from fastapi import Request
 from fastapi.encoders import jsonable_encoder
+from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel
 from sqlalchemy.exc import OperationalError
 from sqlalchemy.exc import TimeoutError as PoolTimeout
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app import schemas
 from app.api.deps import QUERY_RANGES
@@ -153,6 +155,15 @@ async def overflow_handler(request: Request, exc: OverflowError) -> JSONResponse
     return JSONResponse(
         status_code=422, content={"detail": [{**detail, "allowed": f"[-{schemas.ID_MAX}, {schemas.ID_MAX}]"}]}
     )
+
+
+async def unreadable_body_handler(request: Request, exc: StarletteHTTPException) -> Response:
+    """A body that cannot be parsed at all (JSON nested too deeply, a broken multipart form) is bad input like
+    any other: a 422 naming the body, not the framework's 400. Other HTTP errors pass unchanged."""
+    if exc.status_code == 400:
+        detail = {"loc": ["body"], "field": "body", "msg": f"body: {exc.detail}", "type": "unreadable_body"}
+        return JSONResponse(status_code=422, content={"detail": [valid_text(detail)]})
+    return await http_exception_handler(request, exc)
 
 
 async def not_found_handler(request: Request, exc: NotFoundError) -> JSONResponse:

@@ -25,10 +25,15 @@ SETTLE_SPEED = 0.03
 residual sway, a limit cycle of 1.7-2.2 cm/s COM speed amplitude (the 10th-90th percentile over 128
 successes of each method), so the threshold sits just above it; at 5 cm/s a failing trial was seen to pass
 a 2-s window before it fell."""
-REST_DISTANCE = 0.02
+REST_SPEED = 0.005
+"""m/s: the early exit at rest needs the COM speed below this for the whole window. The second-generation
+controllers come to rest (residual sway below 0.001 cm/s), and a smooth controller can drift slowly before
+it falls: at SETTLE_SPEED and 2 cm, 6 of 200 method-3 trials ended as settled that fall in the full 10 s;
+at 0.5 cm/s and 1 cm none did, with 118 of the 124 early exits kept."""
+REST_DISTANCE = 0.01
 """m: the early exit at rest also needs the COM within this of where the controller comes to rest from the
-target posture. Successes end within 1 cm of it (1st-99th percentile over 300 method-1 trials); one that hovered
-slowly 5 cm behind it for 2 s, then fell, is why the position counts too."""
+target posture. One trial that hovered slowly 5 cm behind it for 2 s, then fell, is why the position
+counts too."""
 SWAY_WINDOW_S = 2.0
 """s: the residual sway and the resting muscle activations of a trial are measured over its last this long."""
 PROGRESS_POLL_S = 0.5
@@ -48,7 +53,7 @@ class RestExit:
 
     seconds: float
     anchor_x: float  # m, COM x relative to the ankle
-    speed: float = SETTLE_SPEED
+    speed: float = REST_SPEED
     distance: float = REST_DISTANCE
 
 

@@ -81,10 +81,15 @@ def insert_square_region(db: Database, clinic_id: int | None, subject_id: int | 
     )
 
 
+FROZEN_REGIONS = Path(__file__).parents[1] / "trained" / "experiments" / "gen1_method1"
+"""Real regions that stay as they are (the first generation's method 1: reference, adaptive, profiles), for
+tests whose figures are theirs; the shipped trained/method1 regions change whenever they are regenerated."""
+
+
 def insert_shipped_region(
     db: Database, directory: Path, clinic_id: int | None, subject_id: int | None, reference: bool = False
 ) -> int:
-    """A region row from a shipped trained/method1/.../region.json (real polygons and figures)."""
+    """A region row from a region.json written by `balance region` (real polygons and figures)."""
     payload = json.loads((directory / "region.json").read_text())
     fields = {k: payload[k] for k in ("strategy", "polygons", "figures", "provenance")}
     return insert_region(db, "method1", clinic_id=clinic_id, subject_id=subject_id, is_reference=reference, **fields)

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 from service_fixtures import (
+    FROZEN_REGIONS,
     OMEGA,
     ROOT,
     insert_shipped_region,
@@ -343,7 +344,7 @@ def test_serve_bootstrap_imports_reference_or_queues_it_once(tmp_path):
     import json
     import shutil
 
-    from service_fixtures import ROOT, square_geojson
+    from service_fixtures import square_geojson
 
     from app.bootstrap import REFERENCE_IDEMPOTENCY_KEY, prepare
     from app.jobs.schemas import RegionJobParams
@@ -545,7 +546,7 @@ def test_cached_lookups_never_outlive_a_deleted_subject_or_a_revoked_key(service
     assert client.get("/api/v1/subjects", headers=h).status_code == 401
 
 
-PROFILES = ROOT / "trained" / "method1" / "profiles"
+PROFILES = FROZEN_REGIONS / "profiles"
 
 
 def region_payload(directory: Path) -> dict:
@@ -567,7 +568,7 @@ def test_region_summary_waits_for_its_matched_reference_then_reads_against_it(se
     job = client.post("/api/v1/jobs", json={"kind": "region", "subject_id": sid, "trials": 1000}, headers=h).json()
     with db.read() as session:
         assert session.scalar(select(func.count()).select_from(Job)) == 1
-    unmatched = insert_shipped_region(db, ROOT / "trained" / "method1" / "reference", None, None, reference=True)
+    unmatched = insert_shipped_region(db, FROZEN_REGIONS / "reference", None, None, reference=True)
 
     region_id = finish_region_job(db, job["id"], PROFILES / "weak30")
     with db.read() as session:

@@ -4,6 +4,7 @@
 # Usage, from the repository root with the project's environment active:
 #   trained/regenerate.sh [STEP ...]
 # Steps (all by default, in this order): evaluate reference regions adaptive profiles classical report.
+# CONTROLLERS="method1 lqr" limits the evaluate step to those (default: baseline lqr method1 method2 method3).
 # Each step writes into the controllers' directories (see trained/README.md for what each file is), with the
 # terminal output of regions in region.log and of the report in report.log. Seed 0 everywhere, so that a
 # re-run on the same code and controllers gives the same files.
@@ -15,7 +16,7 @@ steps=("$@")
 [ ${#steps[@]} -eq 0 ] && steps=(evaluate reference regions adaptive profiles classical report)
 
 evaluate() {
-    for name in baseline lqr method1 method2 method3; do
+    for name in ${CONTROLLERS:-baseline lqr method1 method2 method3}; do
         spec="trained/$name"
         case $name in baseline | lqr) spec=$name ;; esac
         mkdir -p "trained/$name"
@@ -53,6 +54,7 @@ profiles() {
 classical() { region lqr trained/lqr/region --trials 1000; }  # beside trained/method1/profiles/healthy
 
 report() {
+    mkdir -p trained/method1/report
     balance report --controller trained/method1 --out trained/method1/report --seed 0 \
         --region "method 1=trained/method1/reference/region.json" \
         --region "method 2=trained/method2/region/region.json" \

@@ -29,10 +29,10 @@ from app.controllers import controller_named, register_shipped
 from app.core.config import DEFAULT_CONTROLLER, Settings
 from app.db import Database
 from app.models import Controller, Region
+from app.schemas import SubjectCreate
 from app.subjects import create_subject
 from engine.model.constants import upright_omega
 from engine.provenance import BASELINE
-from engine.sim.profiles import MuscleProfile
 
 
 def _free_port() -> int:
@@ -68,7 +68,7 @@ def _prepare(settings: Settings) -> tuple[str, int, int, str]:
         with db.write() as session:
             register_shipped(session, settings.trained_dir)
             _, key = create_user(session, "Bench clinic", "bench@example.org")
-            subject = create_subject(session, 1, "bench subject", None, MuscleProfile())
+            subject = create_subject(session, 1, SubjectCreate(label="bench subject"))
             controller = controller_named(session, DEFAULT_CONTROLLER) or controller_named(session, BASELINE)
             reference_dir = Path(controller.path) / "reference"
             if (reference_dir / "region.json").is_file():

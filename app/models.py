@@ -2,10 +2,22 @@
 
 from __future__ import annotations
 
-from datetime import UTC, datetime
+from datetime import UTC, date, datetime
 from typing import Any, ClassVar
 
-from sqlalchemy import JSON, Boolean, DateTime, Float, ForeignKey, Integer, MetaData, String, Text, UniqueConstraint
+from sqlalchemy import (
+    JSON,
+    Boolean,
+    Date,
+    DateTime,
+    Float,
+    ForeignKey,
+    Integer,
+    MetaData,
+    String,
+    Text,
+    UniqueConstraint,
+)
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 NAMING_CONVENTION = {
@@ -65,7 +77,13 @@ class Subject(Base):
     clinic_id: Mapped[int] = mapped_column(ForeignKey("clinics.id", ondelete="CASCADE"), index=True)
     label: Mapped[str] = mapped_column(String(200))
     notes: Mapped[str | None] = mapped_column(Text)
+    date_of_birth: Mapped[date | None] = mapped_column(Date)
+    age_years: Mapped[int | None] = mapped_column(Integer)
+    sex: Mapped[str | None] = mapped_column(String(16))
+    height_m: Mapped[float | None] = mapped_column(Float)
+    mass_kg: Mapped[float | None] = mapped_column(Float)
     created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+    updated_at: Mapped[datetime | None] = mapped_column(DateTime, onupdate=utcnow)
     profiles: Mapped[list[Profile]] = relationship(
         back_populates="subject", cascade="all, delete-orphan", order_by="Profile.version"
     )
@@ -77,7 +95,10 @@ class Subject(Base):
 
 
 class Profile(Base):
-    """One version of a subject's muscle profile; an update adds a row, regions keep the version they used."""
+    """One version of a subject's muscle profile; an update adds a row, regions keep the version they used.
+
+    A version is a visit: the profile measured on visit_date, with the regions computed for it and the
+    recordings made at it."""
 
     __tablename__ = "profiles"
     __table_args__ = (UniqueConstraint("subject_id", "version", name="uq_profiles_subject_version"),)
@@ -86,6 +107,8 @@ class Profile(Base):
     version: Mapped[int] = mapped_column(Integer)
     data: Mapped[dict[str, Any]]
     digest: Mapped[str] = mapped_column(String(64))
+    visit_date: Mapped[date] = mapped_column(Date, default=lambda: utcnow().date())
+    note: Mapped[str | None] = mapped_column(Text)
     created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
     subject: Mapped[Subject] = relationship(back_populates="profiles")
 

@@ -3,7 +3,7 @@ descriptions state the ranges."""
 
 from __future__ import annotations
 
-from datetime import datetime
+from datetime import date, datetime
 from typing import Annotated, Any, Generic, Literal, TypeVar
 
 import annotated_types
@@ -12,6 +12,7 @@ from pydantic import (
     ConfigDict,
     Field,
     computed_field,
+    field_validator,
     model_validator,
 )
 from pydantic.fields import FieldInfo
@@ -49,15 +50,67 @@ class Page(BaseModel, Generic[T]):
 # ---- subjects and profiles -------------------------------------------------------------------------------
 
 
-class SubjectCreate(Strict):
+SEXES = ("female", "male", "other")
+AGE_RANGE = (0, 120)
+HEIGHT_RANGE_M = (0.5, 2.5)
+MASS_RANGE_KG = (10.0, 300.0)
+EARLIEST_BIRTH = date(1900, 1, 1)
+Notes = Annotated[str, Field(max_length=10_000)]
+
+
+def today() -> date:
+    return datetime.now().date()
+
+
+class SubjectDetails(Strict):
+    """Who the subject is: each field optional; the date of birth or the age, not both."""
+
+    date_of_birth: date | None = Field(None, description=f"from {EARLIEST_BIRTH.isoformat()} to today")
+    age_years: int | None = Field(
+        None, ge=AGE_RANGE[0], le=AGE_RANGE[1], description=f"whole years, in [{AGE_RANGE[0]}, {AGE_RANGE[1]}]"
+    )
+    sex: Literal[SEXES] | None = Field(None, description=", ".join(SEXES))  # type: ignore[valid-type]
+    height_m: float | None = Field(
+        None, ge=HEIGHT_RANGE_M[0], le=HEIGHT_RANGE_M[1], allow_inf_nan=False, description="m, in [0.5, 2.5]"
+    )
+    mass_kg: float | None = Field(
+        None, ge=MASS_RANGE_KG[0], le=MASS_RANGE_KG[1], allow_inf_nan=False, description="kg, in [10, 300]"
+    )
+
+    @field_validator("date_of_birth")
+    @classmethod
+    def _born(cls, value: date | None) -> date | None:
+        if value is not None and not EARLIEST_BIRTH <= value <= today():
+            raise ValueError(f"must be from {EARLIEST_BIRTH.isoformat()} to today")
+        return value
+
+    @model_validator(mode="after")
+    def _birth_or_age(self) -> SubjectDetails:
+        if self.date_of_birth is not None and self.age_years is not None:
+            raise ValueError("give date_of_birth or age_years, not both")
+        return self
+
+
+class VisitFields(Strict):
+    visit_date: date | None = Field(None, description="the day the profile was measured (default today)")
+    visit_note: Notes | None = Field(None, description="what was seen or measured at the visit")
+
+
+class SubjectCreate(SubjectDetails, VisitFields):
     label: Name = Field(description="the clinic's own identifier for the subject (1 to 200 characters)")
-    notes: str | None = Field(None, max_length=10_000)
+    notes: Notes | None = None
     profile: MuscleProfile = Field(default_factory=MuscleProfile)
 
 
-class SubjectUpdate(Strict):
+class SubjectUpdate(SubjectDetails):
     label: Name | None = None
-    notes: str | None = Field(None, max_length=10_000)
+    notes: Notes | None = None
+
+
+class ProfileCreate(VisitFields):
+    """A new profile version: the profile measured at a visit."""
+
+    profile: MuscleProfile
 
 
 class ProfilePublic(BaseModel):
@@ -66,6 +119,8 @@ class ProfilePublic(BaseModel):
     version: int
     profile: MuscleProfile = Field(validation_alias="data")
     digest: str
+    visit_date: date
+    note: str | None
     created_at: datetime
 
     @computed_field
@@ -80,7 +135,13 @@ class SubjectPublic(BaseModel):
     id: int
     label: str
     notes: str | None
+    date_of_birth: date | None
+    age_years: int | None
+    sex: str | None
+    height_m: float | None
+    mass_kg: float | None
     created_at: datetime
+    updated_at: datetime | None
     profile: ProfilePublic = Field(validation_alias="current_profile")
 
 

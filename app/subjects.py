@@ -8,7 +8,7 @@ from sqlalchemy.orm import Session, selectinload
 from app.core.errors import NotFoundError
 from app.models import Profile, Subject
 from app.pagination import PageRequest, paginate
-from app.schemas import Page, SubjectPublic
+from app.schemas import Page, SubjectCreate, SubjectPublic, SubjectUpdate, VisitFields, today
 from engine.sim.profiles import MuscleProfile
 
 
@@ -34,17 +34,44 @@ def subjects_page(session: Session, clinic_id: int, page: PageRequest) -> Page[S
     return paginate(session, clinic_subjects(clinic_id), page, SubjectPublic.model_validate)
 
 
-def add_profile_version(session: Session, subject: Subject, profile: MuscleProfile) -> Profile:
+def add_profile_version(
+    session: Session, subject: Subject, profile: MuscleProfile, visit: VisitFields | None = None
+) -> Profile:
+    """A new version of the subject's profile: the profile measured at a visit (today unless dated)."""
+    visit = visit or VisitFields()
     version = (subject.profiles[-1].version + 1) if subject.profiles else 1
-    row = Profile(subject_id=subject.id, version=version, data=profile.model_dump(), digest=profile.digest())
+    row = Profile(
+        subject_id=subject.id,
+        version=version,
+        data=profile.model_dump(),
+        digest=profile.digest(),
+        visit_date=visit.visit_date or today(),
+        note=visit.visit_note,
+    )
     subject.profiles.append(row)
     session.flush()
     return row
 
 
-def create_subject(session: Session, clinic_id: int, label: str, notes: str | None, profile: MuscleProfile) -> Subject:
-    subject = Subject(clinic_id=clinic_id, label=label, notes=notes)
+DETAILS = ("label", "notes", "date_of_birth", "age_years", "sex", "height_m", "mass_kg")
+
+
+def create_subject(session: Session, clinic_id: int, body: SubjectCreate) -> Subject:
+    subject = Subject(clinic_id=clinic_id, **body.model_dump(include=set(DETAILS)))
     session.add(subject)
     session.flush()
-    add_profile_version(session, subject, profile)
+    add_profile_version(session, subject, body.profile, body)
     return subject
+
+
+def update_subject(session: Session, subject: Subject, body: SubjectUpdate, fields: set[str] | None = None) -> None:
+    """Set the fields sent (all of `fields` when given, so that a form can clear one); a date of birth
+    replaces an age and an age a date of birth."""
+    values = body.model_dump(include=fields if fields is not None else body.model_fields_set)
+    if values.get("date_of_birth") is not None:
+        values["age_years"] = None
+    if values.get("age_years") is not None:
+        values["date_of_birth"] = None
+    for field, value in values.items():
+        setattr(subject, field, value)
+    session.flush()

@@ -22,6 +22,8 @@ class Recording(Base):
     id: Mapped[int] = mapped_column(primary_key=True)
     clinic_id: Mapped[int] = mapped_column(ForeignKey("clinics.id", ondelete="CASCADE"), index=True)
     subject_id: Mapped[int] = mapped_column(ForeignKey("subjects.id", ondelete="CASCADE"), index=True)
+    profile_id: Mapped[int | None] = mapped_column(ForeignKey("profiles.id", ondelete="SET NULL"), index=True)
+    """The visit (profile version) the recording was made at."""
     label: Mapped[str] = mapped_column(String(200))
     source: Mapped[str] = mapped_column(String(16))
     file_sha256: Mapped[str] = mapped_column(String(64))

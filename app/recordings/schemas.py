@@ -11,6 +11,7 @@ from pydantic import BaseModel, Field
 class RecordingSummary(BaseModel):
     id: int
     subject_id: int
+    profile_id: int | None = Field(None, description="the visit's profile (the version current at upload by default)")
     label: str
     source: str = Field(description="bds or c3d")
     file_sha256: str

@@ -32,6 +32,7 @@ def add_recording(
     subject: Subject,
     reader: dict,
     traces: dict[str, ComTrace],
+    profile_id: int | None = None,
 ) -> Recording:
     figures = {
         "weighed_mass_kg": recording.weighed_mass_kg(GRAVITY),
@@ -41,6 +42,7 @@ def add_recording(
     row = Recording(
         clinic_id=clinic_id,
         subject_id=subject_id,
+        profile_id=profile_id,
         label=label,
         source=recording.source,
         file_sha256=hashlib.sha256(content).hexdigest(),
@@ -104,6 +106,7 @@ def summary_body(row: Recording, region_id: int | None, region: RegionMargin | N
     return {
         "id": row.id,
         "subject_id": row.subject_id,
+        "profile_id": row.profile_id,
         "label": row.label,
         "source": row.source,
         "file_sha256": row.file_sha256,

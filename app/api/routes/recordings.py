@@ -17,14 +17,13 @@ from app.api.deps import ClinicDep, DbDep, PageDep, SettingsDep
 from app.core.errors import InputError, NotFoundError
 from app.db import Database
 from app.margins_csv import margins_csv
-from app.recordings import store
-from app.recordings.form import as_422, form_text, subject_from_form, subject_properties
+from app.recordings import importing, store
+from app.recordings.form import subject_properties
 from app.recordings.models import Recording
-from app.recordings.reading import FORMATS, read_upload, reader_options
+from app.recordings.reading import FORMATS
 from app.recordings.schemas import RecordingDetail, RecordingSummary
 from app.schemas import Page
-from engine.recordings.platform import RecordingError
-from engine.recordings.trace import METHODS, com_traces
+from engine.recordings.trace import METHODS
 from engine.region.margins import RegionMargin
 
 router = APIRouter(prefix="/subjects", tags=["recordings"])
@@ -43,6 +42,7 @@ UPLOAD_BODY = {
                     "platform": {"type": "integer", "description": "C3D: force platform number, default 1"},
                     "ap_axis": {"type": "string", "enum": ["x", "y"], "description": "C3D: the lab's AP axis"},
                     "anterior": {"type": "integer", "enum": [1, -1], "description": "C3D: forward along +axis (1)"},
+                    "visit": {"type": "integer", "description": "the visit (profile version); default the newest"},
                 },
                 "required": ["file", "mass_kg", "ankle_ap_m"],
             }
@@ -68,26 +68,17 @@ async def upload_recording(
     await run_in_threadpool(_subject_or_404, db, clinic.id, subject_id)
     if request.headers.get("content-type", "").split(";")[0].strip().lower() != "multipart/form-data":
         raise InputError("file", "upload the recording as multipart/form-data in the field 'file'")
-    form = await request.form(max_files=1, max_fields=12)
-    upload = form.get("file")
-    if upload is None or isinstance(upload, str):
-        raise InputError("file", "upload a BDS or C3D file in the form field 'file'")
-    subject = subject_from_form(form, required=True)
-    label = form_text(form, "label", upload.filename or "recording")[:200]
+    form = await request.form(max_files=1, max_fields=13)
+    upload = importing.uploaded_file(form)
     content = await upload.read()
-    options = reader_options(form, upload.filename or "", content)
-    try:
-        recording = await run_in_threadpool(read_upload, content, options, settings.max_states_per_request)
-        traces = await run_in_threadpool(com_traces, recording, subject)
-    except RecordingError as e:
-        raise as_422(e) from None
+    prepared = await run_in_threadpool(
+        importing.prepare, form, upload.filename or "", content, settings.max_states_per_request
+    )
 
     def save() -> dict:
         with db.write() as session:
-            row = store.add_recording(
-                session, clinic.id, subject_id, label, content, recording, subject, options, traces
-            )
-            return store.summary_body(row, None, None)
+            profile_id = importing.check_subject(session, clinic.id, subject_id, form)
+            return importing.save(session, clinic.id, subject_id, profile_id, prepared)
 
     body = await run_in_threadpool(save)
     return Response(_json(body), status_code=status.HTTP_201_CREATED, media_type="application/json")

@@ -17,7 +17,15 @@ from app.api.deps import (
     WriteSessionDep,
 )
 from app.pagination import paginate
-from app.schemas import Page, ProfilePublic, RegionSummary, SubjectCreate, SubjectPublic, SubjectUpdate
+from app.schemas import (
+    Page,
+    ProfileCreate,
+    ProfilePublic,
+    RegionSummary,
+    SubjectCreate,
+    SubjectPublic,
+    SubjectUpdate,
+)
 from engine.sim.profiles import MuscleProfile
 
 router = APIRouter(prefix="/subjects", tags=["subjects"])
@@ -25,7 +33,7 @@ router = APIRouter(prefix="/subjects", tags=["subjects"])
 
 @router.post("", status_code=status.HTTP_201_CREATED, response_model=SubjectPublic)
 def create_subject(body: SubjectCreate, clinic: ClinicDep, session: WriteSessionDep) -> SubjectPublic:
-    subject = service.create_subject(session, clinic.id, body.label, body.notes, body.profile)
+    subject = service.create_subject(session, clinic.id, body)
     return SubjectPublic.model_validate(subject)
 
 
@@ -41,9 +49,7 @@ def read_subject(subject: SubjectDep) -> SubjectPublic:
 
 @router.patch("/{subject_id}", response_model=SubjectPublic)
 def update_subject(body: SubjectUpdate, subject: SubjectForUpdateDep, session: WriteSessionDep) -> SubjectPublic:
-    for field, value in body.model_dump(exclude_unset=True).items():
-        setattr(subject, field, value)
-    session.flush()
+    service.update_subject(session, subject, body)
     return SubjectPublic.model_validate(subject)
 
 
@@ -52,6 +58,12 @@ def update_profile(body: MuscleProfile, subject: SubjectForUpdateDep, session: W
     """A new profile version; regions computed earlier keep the version they used."""
     service.add_profile_version(session, subject, body)
     return SubjectPublic.model_validate(subject)
+
+
+@router.post("/{subject_id}/profiles", status_code=status.HTTP_201_CREATED, response_model=ProfilePublic)
+def add_visit_profile(body: ProfileCreate, subject: SubjectForUpdateDep, session: WriteSessionDep) -> ProfilePublic:
+    """A new profile version dated by its visit (visit_date, default today; visit_note)."""
+    return ProfilePublic.model_validate(service.add_profile_version(session, subject, body.profile, body))
 
 
 @router.get("/{subject_id}/profiles", response_model=list[ProfilePublic])

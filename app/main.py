@@ -13,7 +13,7 @@ from app.core.config import Settings, get_settings
 from app.core.errors import InputError, NotFoundError
 from app.core.lookups import LookupCache
 from app.db import Database
-from app.web import pages
+from app.web import pages, recording_pages, subject_pages, visit_pages
 
 API_PREFIX = "/api/v1"
 
@@ -52,7 +52,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_exception_handler(InputError, input_error_handler)
     app.add_exception_handler(NotFoundError, not_found_handler)
     app.include_router(api_router())
-    app.include_router(pages.router)
+    for web in (subject_pages, pages, visit_pages, recording_pages):  # /subjects/new before /subjects/{id}
+        app.include_router(web.router)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     return app
 

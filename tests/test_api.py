@@ -470,7 +470,8 @@ def test_dashboard_escapes_what_clinics_typed_and_names_what_it_cannot_find(serv
     answered = client.post(f"/subjects/{sid}/query", data={"region_id": others, "states": "0, 0\n0.2, 0"})
     assert f"Margins against region #{others} (2 states)" in answered.text
     too_many = client.post(f"/subjects/{sid}/jobs", data={"controller": "method1", "strategy": "dense", "trials": 5})
-    assert too_many.status_code == 200 and "trials: Input should be greater than or equal to 10" in too_many.text
+    assert too_many.status_code == 422
+    assert "trials: Input should be greater than or equal to 10 (allowed 10 to 100000)" in too_many.text
     assert client.get("/subjects/999999").status_code == 404
     client.cookies.clear()
 

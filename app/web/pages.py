@@ -29,13 +29,14 @@ from app.core.errors import InputError, NotFoundError
 from app.db import Database
 from app.jobs import queue
 from app.jobs.listing import clinic_jobs
-from app.jobs.schemas import RegionJobCreate, RegionSettings
+from app.jobs.schemas import AdaptiveParams, RegionJobCreate, RegionSettings
 from app.jobs.submission import job_params
 from app.models import ACTIVE_JOB_STATUSES, Clinic
 from app.pagination import PAGE_LIMIT_MAX, PageRequest
+from app.recordings import store
 from app.schemas import SubjectPublic, field_bounds
 from app.subjects import own_subject, subjects_page
-from app.web import figures
+from app.web import figures, profile_form
 
 PLOTLY_JS_ROUTE = f"/static/plotly-{plotly.__version__}.min.js"
 SHOWN_STATES = 200  # rows of a margins answer shown in its table (the plot shows them all)
@@ -45,6 +46,11 @@ LOGIN_SECONDS = 12 * 3600
 _TRIALS = RegionSettings.model_fields["trials"]
 TRIALS_INPUT = {"default": _TRIALS.default, **dict(zip(("min", "max"), field_bounds(_TRIALS), strict=True))}
 """The region form's trials input: the API's default and range."""
+ADAPTIVE_RANGES = {name: field_bounds(f) for name, f in AdaptiveParams.model_fields.items()}
+ADAPTIVE_DEFAULTS = {name: str(f.default) for name, f in AdaptiveParams.model_fields.items()}
+"""The region form's adaptive search: the API's defaults."""
+REGION_RANGES = {"trials": (TRIALS_INPUT["min"], TRIALS_INPUT["max"]), **ADAPTIVE_RANGES}
+RECENT_RECORDINGS = 20
 
 router = APIRouter(include_in_schema=False)
 templates = Jinja2Templates(directory=Path(__file__).parent / "templates")
@@ -111,8 +117,12 @@ def subject_page(
     margins: dict | None = None,
     error: str = "",
     query: dict | None = None,
+    recording_input: dict | None = None,
+    region_input: dict | None = None,
+    status_code: int = 200,
 ) -> HTMLResponse:
-    """query: the margin form's input (region_id, states) to show again after a submit or an error."""
+    """query: the margin form's input (region_id, states) to show again after a submit or an error;
+    recording_input and region_input: the import form's and the region form's."""
     try:
         with db.read() as session:
             context = _subject_context(session, clinic, subject_id, margins)
@@ -120,7 +130,22 @@ def subject_page(
         return not_found_page(request, e)
     newest = context["query_region_ids"][0] if context["query_region_ids"] else None
     context["query"] = {"region_id": newest, "states": ""} | (query or {})
-    return render(request, "subject.html", error=error, margins=margins, **context)
+    subject = context["subject"]
+    context["recording_input"] = {
+        "mass_kg": _number_text(subject.mass_kg),
+        "height_m": _number_text(subject.height_m),
+        "ankle_ap_m": "",
+        "label": "",
+        "visit": str(subject.profile.version),
+    } | (recording_input or {})
+    context["region_input"] = (
+        {"strategy": "dense", "trials": str(TRIALS_INPUT["default"])} | ADAPTIVE_DEFAULTS | (region_input or {})
+    )
+    return render(request, "subject.html", status_code, error=error, margins=margins, **context)
+
+
+def _number_text(value: float | None) -> str:
+    return "" if value is None else f"{value:g}"
 
 
 def _subject_context(session: Session, clinic: Clinic, subject_id: int, margins: dict | None) -> dict[str, Any]:
@@ -130,8 +155,14 @@ def _subject_context(session: Session, clinic: Clinic, subject_id: int, margins:
     shown = regions + ([reference] if reference else [])
     omega = views.omega_of(shown[0]) if shown else OMEGA_WITHOUT_REGIONS
     figure = figures.regions_figure(regions, reference, omega, f"{subject.label}: balance regions", margins)
+    public = SubjectPublic.model_validate(subject)
     return {
-        "subject": SubjectPublic.model_validate(subject),
+        "subject": public,
+        "profile_description": profile_form.describe(public.profile.profile),
+        "profile_rows": profile_form.profile_rows_of(public.profile.profile),
+        "visit_count": len(subject.profiles),
+        "recordings": store.list_recordings(session, clinic.id, subject.id, RECENT_RECORDINGS, 0, False)[0],
+        "adaptive_ranges": ADAPTIVE_RANGES,
         "plot": figures.figure_html(figure, "region-plot"),
         "regions": [views.summary(r) for r in regions],
         "summaries": {r.id: views.region_summary(session, r) for r in regions},
@@ -196,22 +227,39 @@ def submit_region_job(
     clinic: LoggedInClinicDep,
     controller: Annotated[str, Form(max_length=100)],
     strategy: Annotated[str, Form(max_length=20)],
-    trials: Annotated[int, Form()],
+    trials: Annotated[str, Form(max_length=20)] = "",
+    rays: Annotated[str, Form(max_length=20)] = "",
+    rounds: Annotated[str, Form(max_length=20)] = "",
+    extra_rays: Annotated[str, Form(max_length=20)] = "",
 ) -> Response:
+    """Queue a region job: dense with `trials`, or adaptive with its rays, rounds and extra rays."""
     if clinic is None:
         return to_login()
+    typed = {"strategy": strategy, "trials": trials, "rays": rays, "rounds": rounds, "extra_rays": extra_rays}
     try:
-        body = RegionJobCreate(
-            kind="region", subject_id=subject_id, controller=controller, strategy=strategy, trials=trials
-        )
+        choice: dict[str, Any] = {"kind": "region", "subject_id": subject_id, "controller": controller}
+        choice["strategy"] = strategy
+        if strategy == "adaptive":
+            search = {k: v.strip() for k, v in (("rays", rays), ("rounds", rounds), ("extra_rays", extra_rays))}
+            choice["adaptive"] = {k: v for k, v in search.items() if v} or None
+        elif trials.strip():
+            choice["trials"] = trials.strip()
+        body = RegionJobCreate.model_validate(choice)
         with db.write() as session:
             queue.submit(session, clinic.id, job_params(session, settings, clinic.id, body))
     except ValidationError as e:
-        message = "; ".join(f"{'.'.join(map(str, err['loc']))}: {err['msg']}" for err in e.errors())
-        return subject_page(request, db, clinic, subject_id, error=message)
+        message = "; ".join(_field_error(err) for err in e.errors())
+        return subject_page(request, db, clinic, subject_id, error=message, region_input=typed, status_code=422)
     except (InputError, NotFoundError) as e:
-        return subject_page(request, db, clinic, subject_id, error=str(e))
+        return subject_page(request, db, clinic, subject_id, error=str(e), region_input=typed, status_code=422)
     return RedirectResponse(f"/subjects/{subject_id}", status_code=303)
+
+
+def _field_error(err: dict) -> str:
+    """A region form error naming the field and, for a number, its range."""
+    field = str(err["loc"][-1]) if err["loc"] else "form"
+    allowed = REGION_RANGES.get(field)
+    return f"{field}: {err['msg']}" + (f" (allowed {allowed[0]} to {allowed[1]})" if allowed else "")
 
 
 @router.get("/compare", response_class=HTMLResponse)

@@ -1,0 +1,128 @@
+"""One visit's report, as data for its HTML page and its PDF: who, when, the profile, the newest region of
+the visit over its matched healthy reference with the clinician's reading, the recordings' margins, the
+change since the previous visit, and where every figure came from."""
+
+from __future__ import annotations
+
+from importlib.metadata import PackageNotFoundError, version
+from typing import Any
+
+from sqlalchemy.orm import Session
+
+from app import regions as views
+from app import visits as visit_data
+from app.core.errors import NotFoundError
+from app.models import Region, Subject, utcnow
+from app.schemas import ClinicalSummary, SubjectPublic
+from app.web import profile_form
+from engine.region.figure import outline
+
+
+def service_version() -> str:
+    try:
+        return version("balance-service")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def visit_report(session: Session, subject: Subject, version_number: int) -> dict[str, Any]:
+    """The report of the subject's visit `version_number` (NotFoundError for a version it does not have)."""
+    visits = visit_data.subject_visits(session, subject, with_traces=True)
+    visit = visit_data.visit_of(visits, version_number)
+    if visit is None:
+        raise NotFoundError("visit", version_number)
+    region = visit.newest_region
+    summary = visit.summary
+    reference = _reference(session, summary)
+    previous = visit_data.previous_visit(visits, visit)
+    profile = visit.muscle_profile
+    return {
+        "subject": SubjectPublic.model_validate(subject),
+        "age": visit_data.age_at(subject, visit.date),
+        "visit": {"version": visit.version, "date": visit.date.isoformat(), "note": visit.profile.note},
+        "visit_count": len(visits),
+        "profile": {
+            "description": profile_form.describe(profile),
+            "rows": profile_form.profile_rows_of(profile),
+            "tau_act_scale": profile.tau_act_scale,
+            "tau_deact_scale": profile.tau_deact_scale,
+            "digest": visit.profile.digest,
+        },
+        "region": views.summary(region) if region is not None else None,
+        "other_regions": [views.summary(r) for r in visit.regions[:-1]],
+        "summary": summary,
+        "reference": views.summary(reference) if reference is not None else None,
+        "outlines": _outlines(region, reference),
+        "omega": views.omega_of(region) if region is not None else None,
+        "recordings": visit_data.recording_margins(visit),
+        "change": visit_data.change(previous, visit),
+        "provenance": _provenance(region, reference),
+        "generated_at": utcnow().replace(microsecond=0).isoformat(sep=" ") + " UTC",
+    }
+
+
+def _reference(session: Session, summary) -> Region | None:
+    if summary is None or summary.reference_id is None:
+        return None
+    return session.get(Region, summary.reference_id)
+
+
+def _outlines(region: Region | None, reference: Region | None) -> dict[str, list[list[tuple[float, float]]]]:
+    """PBR and BR outlines of the region and the reference's PBR: rings of (x m, v m/s) points (for the PDF)."""
+    out = {}
+    for name, row, key in (
+        ("region_pbr", region, views.pbr_key(region) if region else None),
+        ("region_br", region, "br"),
+        ("reference_pbr", reference, views.pbr_key(reference) if reference else None),
+    ):
+        if row is None or key is None or views.polygon(row, key) is None:
+            continue
+        xs, ys = outline(views.polygon(row, key))
+        rings: list[list[tuple[float, float]]] = [[]]
+        for x, y in zip(xs, ys, strict=True):
+            if x is None:
+                rings.append([])
+            else:
+                rings[-1].append((float(x), float(y)))
+        out[name] = [ring for ring in rings if len(ring) > 2]
+    return out
+
+
+def _provenance(region: Region | None, reference: Region | None) -> list[tuple[str, str]]:
+    """(what, value) rows: the service, the region's controller, model and code, and its reference's."""
+    rows = [("service version", service_version())]
+    for label, row in (("region", region), ("healthy reference", reference)):
+        if row is None:
+            continue
+        p = row.provenance
+        trials = row.figures.get("trials")
+        job = f"job #{row.job_id}" if row.job_id else "imported (no job of this service)"
+        rows += [
+            (f"{label}", f"#{row.id}, {row.strategy}, {trials} trials, seed {p.get('seed')}, {job}"),
+            (f"{label}: computed", row.created_at.replace(microsecond=0).isoformat(sep=" ") + " UTC"),
+            (
+                f"{label}: controller",
+                f"{row.controller.name} (sha256 {str(p.get('controller_sha256', row.controller.sha256))[:16]})",
+            ),
+            (f"{label}: model", f"sha256 {str(p.get('model_sha256', 'unknown'))[:16]}"),
+            (f"{label}: code version", str(p.get("code_version", "unknown"))),
+        ]
+    return rows
+
+
+def summary_rows(s: ClinicalSummary) -> list[tuple[str, str]]:
+    """The reading's figures as (what, value) rows, the subject page's table in text."""
+    reach, ref, lost = s.reach or {}, s.reference_reach or {}, s.lost or {}
+    area = f"{s.area_pct_of_reference:.0f}% of the reference ({s.area:.4f} vs {s.reference_area:.4f} m*m/s)"
+    rows = [("PBR area", area)]
+    for direction in ("forward", "backward"):
+        rows.append(
+            (
+                f"reach {direction} (v = 0)",
+                f"{reach[direction + '_cm']:.1f} cm, {100 * reach[direction + '_foot_share']:.0f}% of foot length "
+                f"(healthy {ref[direction + '_cm']:.1f} cm)",
+            )
+        )
+    moving = f"{lost['moving_forward_pct']:.0f}% / {lost['moving_backward_pct']:.0f}% of the reference area"
+    ankle = f"{lost['ahead_of_ankle_pct']:.0f}% / {lost['behind_ankle_pct']:.0f}% of the reference area"
+    return [*rows, ("lost moving forward / backward", moving), ("lost ahead of / behind the ankle", ankle)]

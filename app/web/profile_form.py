@@ -1,0 +1,179 @@
+"""The muscle profile as a dashboard form: one strength per muscle group and side, the two time-constant
+scales, the paper's conditions as presets; the form's fields back to a MuscleProfile, each error naming its
+field and range."""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from engine.model.compiled import MUSCLE_NAMES, SIDES
+from engine.sim.profiles import STRENGTH_MAX, STRENGTH_MIN, TAU_SCALE_MAX, TAU_SCALE_MIN, MuscleProfile
+
+MUSCLE_LABELS = {
+    "hamstrings": "hamstrings",
+    "bifemsh": "biceps femoris, short head",
+    "glut_max": "gluteus maximus",
+    "iliopsoas": "iliopsoas",
+    "rect_fem": "rectus femoris",
+    "vasti": "vasti",
+    "gastroc": "gastrocnemius",
+    "soleus": "soleus",
+    "tib_ant": "tibialis anterior",
+}
+SIDE_LABELS = {"r": "right", "l": "left"}
+TAU_FIELDS = {
+    "tau_act_scale": "activation time constant (x healthy)",
+    "tau_deact_scale": "deactivation time constant (x healthy)",
+}
+PRESETS: dict[str, tuple[str, MuscleProfile]] = {
+    "healthy": ("healthy", MuscleProfile()),
+    "weak30": ("all muscles 30% weaker", MuscleProfile(strength=0.7)),
+    "left_weak30": ("left side 30% weaker", MuscleProfile(side_strength={"l": 0.7})),
+    "left_hemiplegia": ("left side 0% (hemiplegia)", MuscleProfile(side_strength={"l": 0.0})),
+    "slow50": ("activation and deactivation 50% slower", MuscleProfile(tau_act_scale=1.5, tau_deact_scale=1.5)),
+}
+"""The paper's patient conditions (trained/method1/profiles has the shipped regions of four of them)."""
+
+
+def strength_field(muscle: str, side: str) -> str:
+    return f"strength_{muscle}_{side}"
+
+
+def field_label(name: str) -> str:
+    if name in TAU_FIELDS:
+        return TAU_FIELDS[name]
+    _, rest = name.split("_", 1)
+    muscle, side = rest.rsplit("_", 1)
+    return f"{MUSCLE_LABELS[muscle]} ({SIDE_LABELS[side]}) strength"
+
+
+def field_range(name: str) -> tuple[float, float]:
+    return (TAU_SCALE_MIN, TAU_SCALE_MAX) if name in TAU_FIELDS else (STRENGTH_MIN, STRENGTH_MAX)
+
+
+def profile_values(profile: MuscleProfile) -> dict[str, str]:
+    """The form's fields filled from a profile (as text, the way the form sends them back)."""
+    vector = profile.strength_vector()
+    values = {}
+    for i, (side, muscle) in enumerate((s, m) for s in SIDES for m in MUSCLE_NAMES):
+        values[strength_field(muscle, side)] = f"{vector[i]:g}"
+    return values | {"tau_act_scale": f"{profile.tau_act_scale:g}", "tau_deact_scale": f"{profile.tau_deact_scale:g}"}
+
+
+def preset_values() -> dict[str, dict[str, str]]:
+    """Each preset's field values, for the form's preset buttons."""
+    return {key: profile_values(profile) for key, (_, profile) in PRESETS.items()}
+
+
+@dataclass(frozen=True)
+class ParsedProfile:
+    profile: MuscleProfile | None
+    errors: dict[str, str]  # field name -> message naming the field and its range
+
+
+def parse_profile(form: Mapping[str, str]) -> ParsedProfile:
+    """The profile the form's fields describe; every bad field is an error (none stops at the first)."""
+    numbers: dict[str, float] = {}
+    errors: dict[str, str] = {}
+    names = [strength_field(m, s) for s in SIDES for m in MUSCLE_NAMES] + list(TAU_FIELDS)
+    for name in names:
+        lo, hi = field_range(name)
+        text = (form.get(name) or "").strip().replace(",", ".")
+        allowed = f"allowed {lo:g} to {hi:g}"
+        if not text:
+            errors[name] = f"{field_label(name)}: required, {allowed}"
+            continue
+        try:
+            value = float(text)
+        except ValueError:
+            errors[name] = f"{field_label(name)}: {text[:40]!r} is not a number, {allowed}"
+            continue
+        if not (math.isfinite(value) and lo <= value <= hi):
+            errors[name] = f"{field_label(name)}: {text[:40]} is out of range, {allowed}"
+            continue
+        numbers[name] = value
+    if errors:
+        return ParsedProfile(None, errors)
+    strengths = {(m, s): numbers[strength_field(m, s)] for s in SIDES for m in MUSCLE_NAMES}
+    profile = compact_profile(strengths, numbers["tau_act_scale"], numbers["tau_deact_scale"])
+    return ParsedProfile(profile, {})
+
+
+def compact_profile(strengths: dict[tuple[str, str], float], tau_act: float, tau_deact: float) -> MuscleProfile:
+    """The shortest profile with these strengths: the commonest value for all muscles, a side's commonest
+    where it differs, then each muscle and side that still differs."""
+    overall = _commonest(strengths.values())
+    side_strength = {}
+    for side in SIDES:
+        common = _commonest(v for (_, s), v in strengths.items() if s == side)
+        if common != overall:
+            side_strength[side] = common
+    muscle_strength = {}
+    for (muscle, side), value in strengths.items():
+        if value != side_strength.get(side, overall):
+            muscle_strength[f"{muscle}_{side}"] = value
+    return MuscleProfile(
+        strength=overall,
+        side_strength=side_strength,
+        muscle_strength=muscle_strength,
+        tau_act_scale=tau_act,
+        tau_deact_scale=tau_deact,
+    )
+
+
+def _commonest(values) -> float:
+    """The most frequent value; among equally frequent ones, the largest (the healthier)."""
+    counts = Counter(values)
+    return max(counts, key=lambda v: (counts[v], v))
+
+
+def profile_rows(values: Mapping[str, str], errors: Mapping[str, str]) -> list[dict]:
+    """One row per muscle group for the form's table: label, and per side the field's name, value, error."""
+    return [
+        {
+            "muscle": muscle,
+            "label": MUSCLE_LABELS[muscle],
+            "sides": [
+                {
+                    "name": (name := strength_field(muscle, side)),
+                    "side": SIDE_LABELS[side],
+                    "value": values.get(name, ""),
+                    "error": errors.get(name),
+                }
+                for side in SIDES
+            ],
+        }
+        for muscle in MUSCLE_NAMES
+    ]
+
+
+def profile_rows_of(profile: MuscleProfile) -> list[tuple[str, float, float]]:
+    """(muscle group, right, left) strengths of a profile, for display."""
+    vector = profile.strength_vector()
+    right, left = vector[: len(MUSCLE_NAMES)], vector[len(MUSCLE_NAMES) :]
+    return [(MUSCLE_LABELS[m], float(r), float(l)) for m, r, l in zip(MUSCLE_NAMES, right, left, strict=True)]
+
+
+def describe(profile: MuscleProfile) -> str:
+    """A profile in a phrase: a preset's name when it is one, else what differs from healthy."""
+    for label, preset in PRESETS.values():
+        if preset.strength_vector().tolist() == profile.strength_vector().tolist() and (
+            preset.tau_act_scale,
+            preset.tau_deact_scale,
+        ) == (profile.tau_act_scale, profile.tau_deact_scale):
+            return label
+    parts = []
+    vector = profile.strength_vector()
+    if len(set(vector.tolist())) == 1:
+        parts.append(f"all muscles at {100 * vector[0]:.0f}% strength")
+    else:
+        weakest = min(vector)
+        parts.append(f"strength {100 * weakest:.0f}% to {100 * max(vector):.0f}% by muscle")
+    if profile.tau_act_scale != 1 or profile.tau_deact_scale != 1:
+        parts.append(
+            f"time constants x{profile.tau_act_scale:g} (activation), x{profile.tau_deact_scale:g} (deactivation)"
+        )
+    return "; ".join(parts)

@@ -1,0 +1,60 @@
+"""The subject form of the dashboard: who the subject is and, for a new subject, the first visit; every
+error names its field and what it allows, and the form keeps what was typed."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from pydantic import BaseModel, ValidationError
+
+from app.schemas import AGE_RANGE, EARLIEST_BIRTH, HEIGHT_RANGE_M, MASS_RANGE_KG, SEXES
+
+FIELDS = {
+    "label": ("label", "1 to 200 characters"),
+    "date_of_birth": ("date of birth", f"a date from {EARLIEST_BIRTH.isoformat()} to today"),
+    "age_years": ("age", f"a whole number of years from {AGE_RANGE[0]} to {AGE_RANGE[1]}"),
+    "sex": ("sex", ", ".join(SEXES) + " or blank"),
+    "height_m": ("height", f"{HEIGHT_RANGE_M[0]:g} to {HEIGHT_RANGE_M[1]:g} m"),
+    "mass_kg": ("mass", f"{MASS_RANGE_KG[0]:g} to {MASS_RANGE_KG[1]:g} kg"),
+    "notes": ("notes", "up to 10000 characters"),
+    "visit_date": ("visit date", "a date, YYYY-MM-DD"),
+    "visit_note": ("visit note", "up to 10000 characters"),
+}
+"""Form field -> (its name on the page, what it allows)."""
+SUBJECT_FIELDS = ("label", "date_of_birth", "age_years", "sex", "height_m", "mass_kg", "notes")
+VISIT_FIELDS = ("visit_date", "visit_note")
+
+
+@dataclass(frozen=True)
+class Parsed:
+    body: BaseModel | None
+    errors: dict[str, str]
+
+
+def form_values(form: Mapping[str, Any], names: tuple[str, ...]) -> dict[str, str]:
+    """The named text fields as sent (files and absent fields as empty text)."""
+    return {name: value if isinstance(value := form.get(name, ""), str) else "" for name in names}
+
+
+def parse(model: type[BaseModel], values: Mapping[str, str], extra: Mapping[str, Any] | None = None) -> Parsed:
+    """Validate the form's text through the API's own model: blank fields are absent (None)."""
+    data: dict[str, Any] = {k: v.strip() for k, v in values.items() if v.strip()}
+    try:
+        return Parsed(model.model_validate(data | dict(extra or {})), {})
+    except ValidationError as e:
+        return Parsed(None, messages(e))
+
+
+def messages(error: ValidationError) -> dict[str, str]:
+    """field -> 'its name: what is wrong, allowed ...'; errors of the whole form under the first field named."""
+    out: dict[str, str] = {}
+    for err in error.errors():
+        field = str(err["loc"][0]) if err["loc"] else ""
+        if field not in FIELDS:  # the model's own check: date of birth and age together
+            field = "age_years" if "age_years" in str(err["msg"]) else next(iter(FIELDS))
+        name, allowed = FIELDS[field]
+        text = str(err["msg"]).removeprefix("Value error, ")
+        out.setdefault(field, f"{name}: {text}; allowed {allowed}")
+    return out

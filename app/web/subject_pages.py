@@ -1,0 +1,204 @@
+"""Dashboard forms for subjects: create one with its first visit's profile, edit who it is, and record a new
+visit (a new profile version). Errors re-show the form with what was typed, each naming its field (422)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter, Request
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import HTMLResponse, RedirectResponse, Response
+
+from app import subjects as service
+from app.api.deps import DbDep, LoggedInClinicDep
+from app.core.errors import NotFoundError
+from app.db import Database
+from app.models import Clinic
+from app.schemas import ProfileCreate, SubjectCreate, SubjectPublic, SubjectUpdate, today
+from app.web import profile_form, subject_form
+from app.web.pages import not_found_page, render, to_login
+
+router = APIRouter(include_in_schema=False)
+UNPROCESSABLE = 422
+
+
+def _profile_context(values: dict[str, str], errors: dict[str, str]) -> dict[str, Any]:
+    return {
+        "profile_rows": profile_form.profile_rows(values, errors),
+        "tau_fields": [
+            {"name": name, "label": label, "value": values.get(name, ""), "error": errors.get(name)}
+            for name, label in profile_form.TAU_FIELDS.items()
+        ],
+        "presets": {key: label for key, (label, _) in profile_form.PRESETS.items()},
+        "preset_values": profile_form.preset_values(),
+        "strength_range": profile_form.field_range("strength_soleus_r"),
+        "tau_range": profile_form.field_range("tau_act_scale"),
+    }
+
+
+def _visit_defaults() -> dict[str, str]:
+    return {"visit_date": today().isoformat(), "visit_note": ""}
+
+
+@router.get("/subjects/new", response_class=HTMLResponse)
+def new_subject_form(request: Request, clinic: LoggedInClinicDep) -> Response:
+    if clinic is None:
+        return to_login()
+    values = {name: "" for name in subject_form.SUBJECT_FIELDS} | _visit_defaults()
+    return render(
+        request,
+        "subject_form.html",
+        mode="new",
+        values=values,
+        errors={},
+        **_profile_context(profile_form.profile_values(profile_form.PRESETS["healthy"][1]), {}),
+    )
+
+
+@router.post("/subjects/new", response_class=HTMLResponse)
+async def create_subject(request: Request, db: DbDep, clinic: LoggedInClinicDep) -> Response:
+    if clinic is None:
+        return to_login()
+    form = await request.form()
+    values = subject_form.form_values(form, subject_form.SUBJECT_FIELDS + subject_form.VISIT_FIELDS)
+    strengths = subject_form.form_values(form, _profile_field_names())
+    profile = profile_form.parse_profile(strengths)
+    parsed = subject_form.parse(SubjectCreate, values, {"profile": profile.profile} if profile.profile else None)
+    errors = profile.errors | parsed.errors  # a bad profile: the other fields are checked all the same
+    if errors or parsed.body is None:
+        return render(
+            request,
+            "subject_form.html",
+            UNPROCESSABLE,
+            mode="new",
+            values=values,
+            errors=errors,
+            error=_summary(errors),
+            **_profile_context(strengths, profile.errors),
+        )
+    subject_id = await run_in_threadpool(_create, db, clinic, parsed.body)
+    return RedirectResponse(f"/subjects/{subject_id}", status_code=303)
+
+
+def _create(db: Database, clinic: Clinic, body: SubjectCreate) -> int:
+    with db.write() as session:
+        return service.create_subject(session, clinic.id, body).id
+
+
+@router.get("/subjects/{subject_id}/edit", response_class=HTMLResponse)
+def edit_subject_form(request: Request, subject_id: int, db: DbDep, clinic: LoggedInClinicDep) -> Response:
+    if clinic is None:
+        return to_login()
+    try:
+        subject = _subject(db, clinic, subject_id)
+    except NotFoundError as e:
+        return not_found_page(request, e)
+    values = {name: _text(getattr(subject, name)) for name in subject_form.SUBJECT_FIELDS}
+    return render(request, "subject_form.html", mode="edit", subject=subject, values=values, errors={})
+
+
+@router.post("/subjects/{subject_id}/edit", response_class=HTMLResponse)
+async def update_subject(request: Request, subject_id: int, db: DbDep, clinic: LoggedInClinicDep) -> Response:
+    if clinic is None:
+        return to_login()
+    form = await request.form()
+    values = subject_form.form_values(form, subject_form.SUBJECT_FIELDS)
+    parsed = subject_form.parse(SubjectUpdate, values, {"label": values["label"].strip()})  # required here too
+    try:
+        subject = await run_in_threadpool(_subject, db, clinic, subject_id)
+        if parsed.body is None:
+            return render(
+                request,
+                "subject_form.html",
+                UNPROCESSABLE,
+                mode="edit",
+                subject=subject,
+                values=values,
+                errors=parsed.errors,
+                error=_summary(parsed.errors),
+            )
+        await run_in_threadpool(_update, db, clinic, subject_id, parsed.body)
+    except NotFoundError as e:
+        return not_found_page(request, e)
+    return RedirectResponse(f"/subjects/{subject_id}", status_code=303)
+
+
+def _update(db: Database, clinic: Clinic, subject_id: int, body: SubjectUpdate) -> None:
+    with db.write() as session:
+        subject = service.own_subject(session, clinic.id, subject_id)
+        service.update_subject(session, subject, body, set(subject_form.SUBJECT_FIELDS))
+
+
+@router.get("/subjects/{subject_id}/profile", response_class=HTMLResponse)
+def new_visit_form(request: Request, subject_id: int, db: DbDep, clinic: LoggedInClinicDep) -> Response:
+    """A new visit: the current profile to start from, dated today."""
+    if clinic is None:
+        return to_login()
+    try:
+        subject = _subject(db, clinic, subject_id)
+    except NotFoundError as e:
+        return not_found_page(request, e)
+    values = profile_form.profile_values(subject.profile.profile)
+    return render(
+        request,
+        "profile_form.html",
+        subject=subject,
+        values=_visit_defaults(),
+        errors={},
+        **_profile_context(values, {}),
+    )
+
+
+@router.post("/subjects/{subject_id}/profile", response_class=HTMLResponse)
+async def add_visit(request: Request, subject_id: int, db: DbDep, clinic: LoggedInClinicDep) -> Response:
+    if clinic is None:
+        return to_login()
+    form = await request.form()
+    values = subject_form.form_values(form, subject_form.VISIT_FIELDS)
+    strengths = subject_form.form_values(form, _profile_field_names())
+    profile = profile_form.parse_profile(strengths)
+    parsed = subject_form.parse(ProfileCreate, values, {"profile": profile.profile or {}})
+    errors = profile.errors | parsed.errors
+    try:
+        subject = await run_in_threadpool(_subject, db, clinic, subject_id)
+        if errors or parsed.body is None:
+            return render(
+                request,
+                "profile_form.html",
+                UNPROCESSABLE,
+                subject=subject,
+                values=values,
+                errors=errors,
+                error=_summary(errors),
+                **_profile_context(strengths, profile.errors),
+            )
+        await run_in_threadpool(_add_profile, db, clinic, subject_id, parsed.body)
+    except NotFoundError as e:
+        return not_found_page(request, e)
+    return RedirectResponse(f"/subjects/{subject_id}", status_code=303)
+
+
+def _add_profile(db: Database, clinic: Clinic, subject_id: int, body: ProfileCreate) -> None:
+    with db.write() as session:
+        subject = service.own_subject(session, clinic.id, subject_id)
+        service.add_profile_version(session, subject, body.profile, body)
+
+
+def _subject(db: Database, clinic: Clinic, subject_id: int) -> SubjectPublic:
+    with db.read() as session:
+        return SubjectPublic.model_validate(service.own_subject(session, clinic.id, subject_id))
+
+
+def _profile_field_names() -> tuple[str, ...]:
+    return tuple(profile_form.profile_values(profile_form.PRESETS["healthy"][1]))
+
+
+def _text(value: object) -> str:
+    if value is None:
+        return ""
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def _summary(errors: dict[str, str]) -> str:
+    count = len(errors)
+    return f"{count} field{'s' if count != 1 else ''} to correct: " + "; ".join(errors.values())

@@ -1,0 +1,91 @@
+"""Plotly figures over time: a recording's margins against a region, and a subject's figures over visits."""
+
+from __future__ import annotations
+
+import plotly.graph_objects as go
+from plotly.subplots import make_subplots
+
+METHOD_COLOURS = {"cop_filter": "navy", "force_integration": "darkorange"}
+METHOD_LABELS = {"cop_filter": "COP filter", "force_integration": "force integration"}
+
+
+def margins_over_time_figure(detail: dict, title: str) -> go.Figure:
+    """Margin to the region's BR (top) and COM x relative to the ankle (bottom) over the recording, per COM
+    method; the zero line is the region's edge."""
+    fig = make_subplots(
+        rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.08, subplot_titles=("margin to the BR", "COM x")
+    )
+    for method, trace in detail["traces"].items():
+        colour, label = METHOD_COLOURS.get(method, "grey"), METHOD_LABELS.get(method, method)
+        if trace.get("margin_m") is not None:
+            fig.add_trace(
+                go.Scatter(
+                    x=trace["time_s"],
+                    y=[None if m is None else 100 * m for m in trace["margin_m"]],
+                    mode="lines",
+                    name=f"margin, {label}",
+                    line={"color": colour, "width": 1.5},
+                    hovertemplate="t = %{x:.2f} s<br>margin = %{y:.2f} cm<extra>" + label + "</extra>",
+                ),
+                row=1,
+                col=1,
+            )
+        fig.add_trace(
+            go.Scatter(
+                x=trace["time_s"],
+                y=[100 * x for x in trace["x_m"]],
+                mode="lines",
+                name=f"COM x, {label}",
+                line={"color": colour, "width": 1, "dash": "dot"},
+                hovertemplate="t = %{x:.2f} s<br>x = %{y:.2f} cm<extra>" + label + "</extra>",
+            ),
+            row=2,
+            col=1,
+        )
+    fig.add_hline(y=0, line={"color": "crimson", "width": 1}, row=1, col=1)
+    fig.update_yaxes(title_text="margin (cm), + inside", row=1, col=1)
+    fig.update_yaxes(title_text="COM x from the ankle (cm)", row=2, col=1)
+    fig.update_xaxes(title_text="time (s)", row=2, col=1)
+    fig.update_layout(title=title, height=560, legend={"font": {"size": 10}}, hovermode="x unified")
+    return fig
+
+
+def timeline_figure(points: list[dict], title: str) -> go.Figure:
+    """PBR area as % of the matched healthy reference (left axis) and the zero-velocity reach forward and
+    backward in cm (right axis), one point per visit (its newest region)."""
+    fig = make_subplots(specs=[[{"secondary_y": True}]])
+    dates = [p["date"] for p in points]
+    labels = [f"v{p['version']}, region #{p['region_id']}: {p['reading']}" for p in points]
+    fig.add_trace(
+        go.Scatter(
+            x=dates,
+            y=[p["area_pct"] for p in points],
+            mode="lines+markers",
+            name="PBR area (% of healthy)",
+            text=labels,
+            line={"color": "navy"},
+            hovertemplate="%{x}<br>%{text}<br>area %{y:.0f}% of healthy<extra></extra>",
+        ),
+        secondary_y=False,
+    )
+    for key, name, colour in (
+        ("forward_cm", "reach forward (cm)", "seagreen"),
+        ("backward_cm", "reach backward (cm)", "crimson"),
+    ):
+        fig.add_trace(
+            go.Scatter(
+                x=dates,
+                y=[p[key] for p in points],
+                mode="lines+markers",
+                name=name,
+                text=labels,
+                line={"color": colour, "dash": "dash"},
+                hovertemplate="%{x}<br>%{text}<br>" + name + " %{y:.1f}<extra></extra>",
+            ),
+            secondary_y=True,
+        )
+    fig.update_yaxes(title_text="PBR area, % of the healthy reference", rangemode="tozero", secondary_y=False)
+    fig.update_yaxes(title_text="reach at v = 0 (cm)", rangemode="tozero", secondary_y=True)
+    fig.update_xaxes(title_text="visit date", type="date")
+    fig.update_layout(title=title, height=420, legend={"font": {"size": 10}}, hovermode="closest")
+    return fig

@@ -27,6 +27,7 @@ WORKER_ENV = {
     "BALANCE_POLL_SECONDS": "0.2",
     "BALANCE_CANCEL_GRACE_SECONDS": "1",
     "BALANCE_MAX_ATTEMPTS": "3",
+    "BALANCE_JOB_NICENESS": "0",  # jobs as nice as the test itself: on a busy machine +10 more starves them
     "OMP_NUM_THREADS": "1",
 }
 # 33 trials: the centre, then 8 rays x 4 rounds. Four rounds keep the job simulating for several seconds, so
@@ -183,6 +184,28 @@ def test_region_job_survives_a_killed_worker_and_its_region_serves_margins(servi
     assert reference["is_reference"] and reference["subject_id"] is None and reference["figures"]["trials"] == 33
     assert reference["provenance"]["profile"]["strength"] == 1.0
     assert summary["area_pct_of_reference"] > 0 and summary["reading"] and summary["note"] == ""
+
+
+@pytest.mark.parametrize(("kind", "sim_workers"), [("region", 1), ("evaluate", 1), ("region", 2), ("evaluate", 2)])
+def test_progress_moves_while_a_job_runs_whatever_its_simulation_processes(service, kind, sim_workers):
+    """Trials finished and an ETA while it runs, with one simulation process (in the job's own) or several
+    (a pool counting the trials its processes finish); evaluate jobs count them the same way."""
+    client, workers = service
+    if not any(p.poll() is None for p in workers.processes):
+        workers.start()
+    subject = client.post("/api/v1/subjects", json={"label": f"P-{kind}-{sim_workers}"}).json()
+    body = {"kind": kind, "subject_id": subject["id"], "trials": 16, "sim_workers": sim_workers, "seed": 7}
+    job_id = client.post("/api/v1/jobs", json=body).json()["id"]
+    seen: list = []
+    done = wait_for(client, job_id, lambda j: j["status"] in ("succeeded", "failed", "cancelled"), 300, seen)
+    assert done["status"] == "succeeded", done["error"]
+    running = [(progress, message, eta) for status, progress, _, message, eta in seen if status == "running"]
+    between = sorted({p for p, _, _ in running if 0 < p < 0.95})
+    assert len(between) >= 2, running  # it moved at least twice before the end
+    assert [p for p, _, _ in running] == sorted(p for p, _, _ in running)
+    assert any(eta is not None and eta > 0 for _, _, eta in running), running
+    counted = [int(m.split("/")[0]) for _, m, _ in running if m and m.endswith("/16 trials")]
+    assert counted and 0 < min(counted) < 16, running  # trials finished, said as they finish
 
 
 def test_cancel_a_running_job(service):

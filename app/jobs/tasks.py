@@ -44,7 +44,12 @@ def run_evaluate(params: EvaluateJobParams, progress: Progress) -> dict:
 
     progress(0.0, f"evaluating {params.trials} trials")
     muscles = None if params.profile.is_healthy() else params.profile.muscles()
-    return {"evaluation": evaluate(params.controller_path, params.trials, params.seed, params.sim_workers, muscles)}
+
+    def trials_ended(done: int, total: int) -> None:
+        progress(0.99 * done / total, f"{done}/{total} trials")
+
+    evaluation = evaluate(params.controller_path, params.trials, params.seed, params.sim_workers, muscles, trials_ended)
+    return {"evaluation": evaluation}
 
 
 def run_train(params: TrainJobParams, progress: Progress) -> dict:

@@ -6,11 +6,11 @@ from __future__ import annotations
 
 import json
 import re
-import zlib
 
 import pytest
 from c3d_files import DATA
 from fastapi.testclient import TestClient
+from pdf_text import pdf_text
 from service_fixtures import ROOT, insert_region, migrated_database, new_key, settings_for
 from sqlalchemy import func, select
 
@@ -67,19 +67,6 @@ def shipped_region(db, name: str, clinic_id: int | None, subject_id: int | None,
         is_reference=clinic_id is None,
         **fields,
     )
-
-
-def pdf_text(content: bytes) -> str:
-    """The text drawn in a PDF written by fpdf2 (its content streams, inflated)."""
-    streams = re.findall(rb"stream\r?\n(.*?)\r?\nendstream", content, re.S)
-    text = []
-    for raw in streams:
-        try:
-            data = zlib.decompress(raw)
-        except zlib.error:
-            continue
-        text += [m.decode("latin-1") for m in re.findall(rb"\((.*?)(?<!\\)\)\s*Tj", data, re.S)]
-    return " ".join(text).replace("\\(", "(").replace("\\)", ")")
 
 
 def test_profile_form_round_trip_and_compact_form():

@@ -322,7 +322,7 @@ def test_the_clinics_path(server, worker, tmp_path):
     started = time.monotonic()
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS, headless=True)
-        page = browser.new_context(viewport={"width": 1280, "height": 900}, accept_downloads=True).new_page()
+        page = browser.new_context(viewport={"width": 1024, "height": 800}, accept_downloads=True).new_page()
         page.goto(base + "/")
         page.fill("#api_key", key)
         page.click("#login")
@@ -379,6 +379,7 @@ def test_the_clinics_path(server, worker, tmp_path):
             assert 0 <= inside <= 100
         names = page.evaluate("() => document.getElementById('margins-plot').data.map(t => t.name)")
         assert "margin, COP filter" in names and "margin, force integration" in names
+        assert max(no_horizontal_overflow(page, ("#plot", "table")).values()) <= 0  # fits 1024 px
 
         # The visit's report, and its PDF.
         page.goto(subject_url)
@@ -388,6 +389,7 @@ def test_the_clinics_path(server, worker, tmp_path):
         assert "all muscles 30% weaker" in page.inner_text("#report-profile")
         assert "BDS00043.txt" in page.inner_text("#report-recordings")
         assert "code version" in page.inner_text("#report-provenance")
+        assert max(no_horizontal_overflow(page, ("#plot", "table")).values()) <= 0
         with page.expect_download() as download:
             page.click("#report-pdf")
         pdf = Path(download.value.path()).read_bytes()
@@ -410,6 +412,7 @@ def test_the_clinics_path(server, worker, tmp_path):
         dates = page.evaluate("() => document.getElementById('timeline-plot').data[0].x")
         assert dates == ["2026-11-02", "2027-01-15"]
         assert "Since v1 (2026-11-02)" in page.inner_text("#visit-2 .change")
+        assert max(no_horizontal_overflow(page, ("#timeline", "table")).values()) <= 0
         page.click("#visit-2 .change a")
         page.wait_for_selector("#compare-plot .main-svg")
         traces = page.evaluate(

@@ -29,9 +29,26 @@ def migrated_database(settings: Settings) -> Database:
     return db
 
 
-def new_key(db: Database, clinic: str, email: str) -> str:
+def new_key(db: Database, clinic: str, email: str, role: str = "admin") -> str:
     with db.write() as session:
-        return create_user(session, clinic, email)[1]
+        return create_user(session, clinic, email, role)[1]
+
+
+def csrf_token(html: str) -> str:
+    """The CSRF token of a dashboard page's forms."""
+    return html.split('name="csrf_token" value="')[1].split('"')[0]
+
+
+def login(client, key: str):
+    """Log a TestClient into the dashboard as a browser would: the login page's token, then the form."""
+    token = csrf_token(client.get("/").text)
+    return client.post("/login", data={"api_key": key, "csrf_token": token}, follow_redirects=False)
+
+
+def post_form(client, path: str, data: dict, page: str = "/", **kwargs):
+    """A dashboard form POST with the token of the page it is on (as the browser sends it)."""
+    token = csrf_token(client.get(page).text)
+    return client.post(path, data={**data, "csrf_token": token}, **kwargs)
 
 
 def square_geojson(x0: float, x1: float, v0: float, v1: float) -> dict:
@@ -64,10 +81,38 @@ def insert_square_region(db: Database, clinic_id: int | None, subject_id: int | 
     )
 
 
+FROZEN_REGIONS = Path(__file__).parents[1] / "trained" / "experiments" / "gen1_method1"
+"""Real regions that stay as they are (the first generation's method 1: reference, adaptive, profiles), for
+tests whose figures are theirs; the shipped trained/method1 regions change whenever they are regenerated."""
+
+
 def insert_shipped_region(
     db: Database, directory: Path, clinic_id: int | None, subject_id: int | None, reference: bool = False
 ) -> int:
-    """A region row from a shipped trained/method1/.../region.json (real polygons and figures)."""
+    """A region row from a region.json written by `balance region` (real polygons and figures)."""
     payload = json.loads((directory / "region.json").read_text())
     fields = {k: payload[k] for k in ("strategy", "polygons", "figures", "provenance")}
     return insert_region(db, "method1", clinic_id=clinic_id, subject_id=subject_id, is_reference=reference, **fields)
+
+
+def children_of(pid: int) -> list[int]:
+    """The live processes whose parent is pid (from /proc)."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(entry.name))
+    return out
+
+
+def alive(pid: int) -> bool:
+    """Running (not gone, not a zombie)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"

@@ -14,7 +14,7 @@ from urllib.parse import urlparse
 
 import httpx
 import pytest
-from service_fixtures import ROOT, insert_shipped_region, insert_square_region
+from service_fixtures import FROZEN_REGIONS, ROOT, insert_shipped_region, insert_square_region
 
 from app.core.config import Settings
 from app.db import Database
@@ -75,10 +75,10 @@ def server(tmp_path_factory):
         stderr=subprocess.STDOUT,
     )
     base = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 900  # a loaded machine takes minutes to import torch and MuJoCo
     while time.monotonic() < deadline:
         try:
-            if httpx.get(f"{base}/api/v1/health", timeout=1).status_code == 200:
+            if httpx.get(f"{base}/api/v1/health", timeout=1).status_code in (200, 503):  # 503: no workers (0 here)
                 break
         except httpx.HTTPError:
             time.sleep(0.3)
@@ -177,7 +177,7 @@ def test_subject_summary_margin_form_and_overlaid_compare_at_1024_and_1400_px(se
     subject = api.post("/api/v1/subjects", json={"label": "Weak 30", "profile": {"strength": 0.7}}).json()
     db = Database(Settings(data_dir=data_dir).resolved_database_url())
     clinic_id = db.engine.connect().exec_driver_sql(f"SELECT clinic_id FROM subjects WHERE id={subject['id']}").scalar()
-    profiles = ROOT / "trained" / "method1" / "profiles"
+    profiles = FROZEN_REGIONS / "profiles"  # real regions whose figures stay as they are
     reference_id = insert_shipped_region(db, profiles / "healthy", None, None, reference=True)
     older = insert_shipped_region(db, profiles / "left_weak30", clinic_id, subject["id"])
     region_id = insert_shipped_region(db, profiles / "weak30", clinic_id, subject["id"])

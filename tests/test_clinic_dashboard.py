@@ -11,7 +11,7 @@ import pytest
 from c3d_files import DATA
 from fastapi.testclient import TestClient
 from pdf_text import pdf_text
-from service_fixtures import ROOT, insert_region, migrated_database, new_key, settings_for
+from service_fixtures import FROZEN_REGIONS, insert_region, login, migrated_database, new_key, post_form, settings_for
 from sqlalchemy import func, select
 
 from app.main import create_app
@@ -21,7 +21,7 @@ from app.web.profile_form import PRESETS, compact_profile, parse_profile, profil
 from engine.model.compiled import MUSCLE_NAMES, SIDES
 from engine.sim.profiles import MuscleProfile
 
-SHIPPED = ROOT / "trained" / "method1" / "profiles"
+SHIPPED = FROZEN_REGIONS / "profiles"  # real regions whose figures stay as they are
 
 
 @pytest.fixture()
@@ -30,7 +30,7 @@ def dashboard(tmp_path):
     db = migrated_database(settings)
     keys = {"a": new_key(db, "Clinic A", "a@example.org"), "b": new_key(db, "Clinic B", "b@example.org")}
     with TestClient(create_app(settings)) as client:
-        client.post("/login", data={"api_key": keys["a"]})
+        login(client, keys["a"])
         yield client, db, keys
     db.dispose()
 
@@ -93,17 +93,17 @@ def test_create_a_subject_with_a_preset_and_see_its_errors_with_what_was_typed(d
     page = client.get("/subjects/new").text
     assert page.count('class="preset"') == 5 and "left side 0% (hemiplegia)" in page
     assert page.count('name="strength_') == 18 and 'name="tau_deact_scale"' in page
-    answer = client.post("/subjects/new", data=subject_form(height_m="3.1", strength_soleus_l="2.5"))
+    answer = post_form(client, "/subjects/new", data=subject_form(height_m="3.1", strength_soleus_l="2.5"))
     assert answer.status_code == 422
     text = answer.text
     assert "height: Input should be less than or equal to 2.5; allowed 0.5 to 2.5 m" in text
     assert "soleus (left) strength: 2.5 is out of range, allowed 0 to 2" in text
     assert 'value="3.1"' in text and 'value="2.5"' in text and 'value="P-7"' in text  # kept as typed
-    both = client.post("/subjects/new", data=subject_form(date_of_birth="1964-03-01"))
+    both = post_form(client, "/subjects/new", data=subject_form(date_of_birth="1964-03-01"))
     assert both.status_code == 422 and "age: give date_of_birth or age_years, not both" in both.text
     assert count(db, Subject) == 0 and count(db, Profile) == 0  # nothing half-written
 
-    created = client.post("/subjects/new", data=subject_form(), follow_redirects=False)
+    created = post_form(client, "/subjects/new", data=subject_form(), follow_redirects=False)
     assert created.status_code == 303
     sid = int(created.headers["location"].rsplit("/", 1)[1])
     subject = client.get(f"/api/v1/subjects/{sid}").json()
@@ -117,15 +117,15 @@ def test_create_a_subject_with_a_preset_and_see_its_errors_with_what_was_typed(d
 
 def test_edit_a_subject_and_record_a_new_visit(dashboard):
     client, _, keys = dashboard
-    sid = int(client.post("/subjects/new", data=subject_form(), follow_redirects=False).headers["location"][10:])
+    sid = int(post_form(client, "/subjects/new", data=subject_form(), follow_redirects=False).headers["location"][10:])
     edit = client.get(f"/subjects/{sid}/edit").text
     assert 'value="61"' in edit and 'value="1.64"' in edit
     changed = subject_form(label="P-7b", age_years="", date_of_birth="1964-03-01", mass_kg="70")
-    assert client.post(f"/subjects/{sid}/edit", data=changed, follow_redirects=False).status_code == 303
+    assert post_form(client, f"/subjects/{sid}/edit", data=changed, follow_redirects=False).status_code == 303
     subject = client.get(f"/api/v1/subjects/{sid}").json()
     assert subject["label"] == "P-7b" and subject["date_of_birth"] == "1964-03-01" and subject["age_years"] is None
     assert subject["mass_kg"] == 70.0 and subject["updated_at"] is not None
-    wrong = client.post(f"/subjects/{sid}/edit", data=changed | {"mass_kg": "700", "label": ""})
+    wrong = post_form(client, f"/subjects/{sid}/edit", data=changed | {"mass_kg": "700", "label": ""})
     assert wrong.status_code == 422 and "mass: Input should be less than or equal to 300" in wrong.text
     assert "label: " in wrong.text and 'value="700"' in wrong.text
     assert client.get(f"/api/v1/subjects/{sid}").json()["mass_kg"] == 70.0
@@ -133,9 +133,9 @@ def test_edit_a_subject_and_record_a_new_visit(dashboard):
     form = client.get(f"/subjects/{sid}/profile").text
     assert 'id="strength_soleus_l" value="0.7"' in form  # starts from the current profile
     visit = profile_values(PRESETS["left_hemiplegia"][1]) | {"visit_date": "2027-01-15", "visit_note": "after stroke"}
-    bad = client.post(f"/subjects/{sid}/profile", data=visit | {"visit_date": "15/01/2027"})
+    bad = post_form(client, f"/subjects/{sid}/profile", data=visit | {"visit_date": "15/01/2027"})
     assert bad.status_code == 422 and "visit date: " in bad.text and 'value="15/01/2027"' in bad.text
-    assert client.post(f"/subjects/{sid}/profile", data=visit, follow_redirects=False).status_code == 303
+    assert post_form(client, f"/subjects/{sid}/profile", data=visit, follow_redirects=False).status_code == 303
     versions = client.get(f"/api/v1/subjects/{sid}/profiles").json()
     assert [(v["version"], v["visit_date"]) for v in versions] == [(1, "2026-11-02"), (2, "2027-01-15")]
     assert versions[1]["profile"]["side_strength"] == {"l": 0.0}
@@ -149,20 +149,18 @@ def test_edit_a_subject_and_record_a_new_visit(dashboard):
 
 def test_visits_timeline_report_and_pdf(dashboard):
     client, db, _ = dashboard
-    sid = int(
-        client.post("/subjects/new", data=subject_form(preset="weak30"), follow_redirects=False).headers["location"][
-            10:
-        ]
-    )
+    created = post_form(client, "/subjects/new", data=subject_form(preset="weak30"), follow_redirects=False)
+    sid = int(created.headers["location"][10:])
     visit = profile_values(PRESETS["left_weak30"][1]) | {"visit_date": "2027-01-15"}
-    client.post(f"/subjects/{sid}/profile", data=visit)
+    post_form(client, f"/subjects/{sid}/profile", data=visit)
     with db.read() as session:
         subject = session.get(Subject, sid)
         clinic_id, (v1, v2) = subject.clinic_id, [p.id for p in subject.profiles]
     reference = shipped_region(db, "healthy", None, None, None)
     first = shipped_region(db, "weak30", clinic_id, sid, v1)
     second = shipped_region(db, "left_weak30", clinic_id, sid, v2)
-    recording = client.post(
+    recording = post_form(
+        client,
         f"/subjects/{sid}/recordings",
         files={"file": ("BDS00043.txt", (DATA / "BDS00043.txt").read_bytes())},
         data={"mass_kg": "68.35", "ankle_ap_m": "-0.12", "height_m": "1.64", "visit": "2"},
@@ -198,7 +196,7 @@ def test_visits_timeline_report_and_pdf(dashboard):
 
 def test_import_a_recording_in_the_dashboard_and_its_margins_over_time(dashboard):
     client, db, _ = dashboard
-    sid = int(client.post("/subjects/new", data=subject_form(), follow_redirects=False).headers["location"][10:])
+    sid = int(post_form(client, "/subjects/new", data=subject_form(), follow_redirects=False).headers["location"][10:])
     with db.read() as session:
         subject = session.get(Subject, sid)
         clinic_id, profile_id = subject.clinic_id, subject.profiles[0].id
@@ -206,14 +204,16 @@ def test_import_a_recording_in_the_dashboard_and_its_margins_over_time(dashboard
     page = client.get(f"/subjects/{sid}").text
     assert 'id="recording-mass" value="68.35"' in page  # the subject's mass as the default
     content = (DATA / "BDS00043.txt").read_bytes()
-    wrong = client.post(
+    wrong = post_form(
+        client,
         f"/subjects/{sid}/recordings",
         files={"file": ("BDS00043.txt", content)},
         data={"mass_kg": "500", "ankle_ap_m": "-0.12", "label": "eyes closed, foam"},
     )
     assert wrong.status_code == 422 and "mass_kg: 500 is out of range; allowed [10, 300]" in wrong.text
     assert 'value="eyes closed, foam"' in wrong.text and count(db, Recording) == 0
-    done = client.post(
+    done = post_form(
+        client,
         f"/subjects/{sid}/recordings",
         files={"file": ("BDS00043.txt", content)},
         data={"mass_kg": "68.35", "ankle_ap_m": "-0.12", "height_m": "1.64", "label": "eyes closed, foam"},
@@ -230,3 +230,22 @@ def test_import_a_recording_in_the_dashboard_and_its_margins_over_time(dashboard
         assert float(row.group(1)) == pytest.approx(100 * m["fraction_inside"], abs=0.05)
     assert 'id="margins-plot"' in page and f"against region #{region}" in page
     assert f'<option value="{region}" selected>' in page
+
+
+def test_the_clinic_forms_need_the_csrf_token(dashboard):
+    """Every POST the clinic's pages added goes through the dashboard's CSRF check, like login and the rest."""
+    client, db, _ = dashboard
+    sid = int(post_form(client, "/subjects/new", data=subject_form(), follow_redirects=False).headers["location"][10:])
+    forms = {
+        "/subjects/new": subject_form(label="no token"),
+        f"/subjects/{sid}/edit": subject_form(label="no token"),
+        f"/subjects/{sid}/profile": profile_values(PRESETS["weak30"][1]),
+        f"/subjects/{sid}/recordings": {"mass_kg": "68.35", "ankle_ap_m": "-0.12"},
+    }
+    for path, form in forms.items():
+        refused = client.post(path, data=form | {"csrf_token": "x" * 43}, follow_redirects=False)
+        assert refused.status_code == 403, path
+        assert client.post(path, data=form, follow_redirects=False).status_code == 403, path
+    assert count(db, Subject) == 1 and count(db, Profile) == 1
+    page = client.get(f"/subjects/{sid}").text
+    assert page.count('name="csrf_token"') == page.count('method="post"')  # every form carries the token

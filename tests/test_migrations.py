@@ -35,8 +35,8 @@ def test_upgrade_to_head_and_down_to_base(tmp_path):
 
 
 def test_clinic_visits_fills_the_rows_stored_before(tmp_path):
-    """0003_clinic_visits: a stored profile's visit is the day it was stored; a stored recording belongs to
-    the profile version current when it was uploaded."""
+    """0004_clinic_visits (after 0003, the service's): a profile stored before both has its visit on the day it
+    was stored; a stored recording belongs to the profile version current when it was uploaded."""
     url = f"sqlite:///{tmp_path / 'old.db'}"
     migrate.upgrade(url, "0002")
     engine = make_engine(url)
@@ -64,7 +64,8 @@ def test_clinic_visits_fills_the_rows_stored_before(tmp_path):
             owners = c.exec_driver_sql("SELECT id, profile_id FROM recordings ORDER BY id").all()
         assert [tuple(v) for v in visits] == [(1, "2026-10-01"), (2, "2026-12-01")]
         assert [tuple(o) for o in owners] == [(1, 1), (2, 2)]
-        migrate.downgrade(url, "0002")
+        migrate.downgrade(url, "0003")  # 0004's down revision
         assert "visit_date" not in {col["name"] for col in inspect(engine).get_columns("profiles")}
+        migrate.downgrade(url, "0002")
     finally:
         engine.dispose()

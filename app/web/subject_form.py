@@ -39,10 +39,13 @@ def form_values(form: Mapping[str, Any], names: tuple[str, ...]) -> dict[str, st
 
 
 def parse(model: type[BaseModel], values: Mapping[str, str], extra: Mapping[str, Any] | None = None) -> Parsed:
-    """Validate the form's text through the API's own model: blank fields are absent (None)."""
+    """Validate the form's text through the API's own model: blank fields are absent (None). The API's bodies
+    are strict (a number is a JSON number); a form sends text, so it is read laxly ("1.64" is 1.64), and a
+    model given in `extra` (the parsed profile) is validated again as the body's own field type."""
     data: dict[str, Any] = {k: v.strip() for k, v in values.items() if v.strip()}
+    given = {k: v.model_dump() if isinstance(v, BaseModel) else v for k, v in (extra or {}).items()}
     try:
-        return Parsed(model.model_validate(data | dict(extra or {})), {})
+        return Parsed(model.model_validate(data | given, strict=False), {})
     except ValidationError as e:
         return Parsed(None, messages(e))
 

@@ -16,17 +16,18 @@ from app.api.deps import (
     SubjectForUpdateDep,
     WriteSessionDep,
 )
+from app.jobs import queue
 from app.pagination import paginate
 from app.schemas import (
     Page,
     ProfileCreate,
     ProfilePublic,
     RegionSummary,
+    StrictProfile,
     SubjectCreate,
     SubjectPublic,
     SubjectUpdate,
 )
-from engine.sim.profiles import MuscleProfile
 
 router = APIRouter(prefix="/subjects", tags=["subjects"])
 
@@ -49,12 +50,14 @@ def read_subject(subject: SubjectDep) -> SubjectPublic:
 
 @router.patch("/{subject_id}", response_model=SubjectPublic)
 def update_subject(body: SubjectUpdate, subject: SubjectForUpdateDep, session: WriteSessionDep) -> SubjectPublic:
+    """Any of label (not null), notes, date of birth or age, sex, height, mass (null clears them); fields left out
+    stay."""
     service.update_subject(session, subject, body)
     return SubjectPublic.model_validate(subject)
 
 
 @router.put("/{subject_id}/profile", response_model=SubjectPublic)
-def update_profile(body: MuscleProfile, subject: SubjectForUpdateDep, session: WriteSessionDep) -> SubjectPublic:
+def update_profile(body: StrictProfile, subject: SubjectForUpdateDep, session: WriteSessionDep) -> SubjectPublic:
     """A new profile version; regions computed earlier keep the version they used."""
     service.add_profile_version(session, subject, body)
     return SubjectPublic.model_validate(subject)
@@ -73,7 +76,9 @@ def list_profile_versions(subject: SubjectDep) -> list[ProfilePublic]:
 
 @router.delete("/{subject_id}", status_code=status.HTTP_204_NO_CONTENT)
 def delete_subject(subject: SubjectForUpdateDep, session: WriteSessionDep, lookups: LookupsDep) -> Response:
-    """Deletes the subject with its profile versions and regions; its jobs stay (without the subject)."""
+    """Deletes the subject with its profile versions and regions; its queued jobs are cancelled and its running
+    ones stopped (they stay listed, without the subject)."""
+    queue.cancel_subject_jobs(session, subject.id)
     session.delete(subject)
     # Its regions may be cached: forget everything (deletions are rare) once the delete is committed, so that
     # no request in between caches them again.

@@ -1,7 +1,7 @@
 """clinic visits: subjects' details, each profile version's visit date and note, recordings by visit
 
-Revision ID: 0003_clinic_visits
-Revises: 0002
+Revision ID: 0004_clinic_visits
+Revises: 0003
 Create Date: 2026-12-21 00:00:00
 
 Self-contained: it only adds columns (and fills them for rows stored before), so it can be re-chained after
@@ -13,8 +13,8 @@ from collections.abc import Sequence
 import sqlalchemy as sa
 from alembic import op
 
-revision: str = "0003_clinic_visits"
-down_revision: str | None = "0002"
+revision: str = "0004_clinic_visits"
+down_revision: str | None = "0003"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 

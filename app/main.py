@@ -27,7 +27,7 @@ from app.core.config import Settings, get_settings
 from app.core.errors import InputError, NotFoundError, QuotaError
 from app.core.lookups import LookupCache
 from app.db import Database
-from app.web import csrf, pages
+from app.web import csrf, pages, recording_pages, subject_pages, visit_pages
 
 API_PREFIX = "/api/v1"
 
@@ -75,7 +75,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_exception_handler(StarletteHTTPException, unreadable_body_handler)
     app.include_router(api_router())
     csrf.install(pages.templates)
-    include_dashboard(app, pages.router)
+    # /subjects/new before /subjects/{id}; every dashboard POST goes through the CSRF check
+    include_dashboard(app, subject_pages.router, pages.router, visit_pages.router, recording_pages.router)
     docs.install(app)
     openapi.install(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)

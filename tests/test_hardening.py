@@ -193,7 +193,7 @@ def test_dashboard_job_form_rejects_odd_controllers_and_huge_ids(service):
     for controller in ("../../etc", "a b"):
         form = {"controller": controller, "strategy": "dense", "trials": 100}
         r = post_form(client, f"/subjects/{sid}/jobs", form, page)
-        assert r.status_code == 200 and "controller" in r.text and "should match pattern" in r.text
+        assert r.status_code == 422 and "controller" in r.text and "should match pattern" in r.text
     huge = post_form(client, f"/subjects/{HUGE}/jobs", {"controller": "method1", "strategy": "dense", "trials": 100})
     assert huge.status_code == 422 and huge.json()["detail"][0]["field"] == "subject_id"
     assert client.get(f"/subjects/{HUGE}").status_code == 422

@@ -12,6 +12,7 @@ from app.schemas import UtcDatetime
 class RecordingSummary(BaseModel):
     id: int
     subject_id: int
+    profile_id: int | None = Field(None, description="the visit's profile (the version current at upload by default)")
     label: str
     source: str = Field(description="bds or c3d")
     file_sha256: str

@@ -18,14 +18,23 @@ from app.api.deps import (
 )
 from app.jobs import queue
 from app.pagination import paginate
-from app.schemas import Page, ProfilePublic, RegionSummary, StrictProfile, SubjectCreate, SubjectPublic, SubjectUpdate
+from app.schemas import (
+    Page,
+    ProfileCreate,
+    ProfilePublic,
+    RegionSummary,
+    StrictProfile,
+    SubjectCreate,
+    SubjectPublic,
+    SubjectUpdate,
+)
 
 router = APIRouter(prefix="/subjects", tags=["subjects"])
 
 
 @router.post("", status_code=status.HTTP_201_CREATED, response_model=SubjectPublic)
 def create_subject(body: SubjectCreate, clinic: ClinicDep, session: WriteSessionDep) -> SubjectPublic:
-    subject = service.create_subject(session, clinic.id, body.label, body.notes, body.profile)
+    subject = service.create_subject(session, clinic.id, body)
     return SubjectPublic.model_validate(subject)
 
 
@@ -41,10 +50,9 @@ def read_subject(subject: SubjectDep) -> SubjectPublic:
 
 @router.patch("/{subject_id}", response_model=SubjectPublic)
 def update_subject(body: SubjectUpdate, subject: SubjectForUpdateDep, session: WriteSessionDep) -> SubjectPublic:
-    """label (not null) and notes (null clears them); fields left out stay."""
-    for field, value in body.model_dump(exclude_unset=True).items():
-        setattr(subject, field, value)
-    session.flush()
+    """Any of label (not null), notes, date of birth or age, sex, height, mass (null clears them); fields left out
+    stay."""
+    service.update_subject(session, subject, body)
     return SubjectPublic.model_validate(subject)
 
 
@@ -53,6 +61,12 @@ def update_profile(body: StrictProfile, subject: SubjectForUpdateDep, session: W
     """A new profile version; regions computed earlier keep the version they used."""
     service.add_profile_version(session, subject, body)
     return SubjectPublic.model_validate(subject)
+
+
+@router.post("/{subject_id}/profiles", status_code=status.HTTP_201_CREATED, response_model=ProfilePublic)
+def add_visit_profile(body: ProfileCreate, subject: SubjectForUpdateDep, session: WriteSessionDep) -> ProfilePublic:
+    """A new profile version dated by its visit (visit_date, default today; visit_note)."""
+    return ProfilePublic.model_validate(service.add_profile_version(session, subject, body.profile, body))
 
 
 @router.get("/{subject_id}/profiles", response_model=list[ProfilePublic])

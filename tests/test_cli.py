@@ -73,8 +73,10 @@ def test_simulate_a_trained_controller_with_its_mcn_or_the_exact_coordinator(tmp
     assert mcn["controller"] == "method1" and exact["controller"] == "method1, exact coordination"
     # The shipped controller holds a 5-degree lean for the whole second with either coordinator.
     assert mcn["reason"] == exact["reason"] == "time_limit" and len(mcn_act) == len(exact_act) == 31
-    # Same targets from the same CPN, other muscle coordination: the MCN's activations are its own.
-    assert max(abs(a - b) for a, b in zip(mcn_act[1], exact_act[1], strict=True)) > 0.01
+    # Same targets from the same CPN, other muscle coordination: the MCN's activations are its own, and close
+    # to the exact solution (the second generation's MCN tracks it within about 0.005 RMS).
+    difference = max(abs(a - b) for a, b in zip(mcn_act[1], exact_act[1], strict=True))
+    assert 1e-4 < difference < 0.05
     assert "method1, exact coordination" in (tmp_path / "exact" / "trial.html").read_text()
 
 

@@ -217,12 +217,15 @@ def test_cancel_a_running_job(service):
     # evaluating and the one that carries the cancel: 6 trials once did, on a fast day.
     job = client.post("/api/v1/jobs", json={"kind": "evaluate", "controller": "method1", "trials": 600}).json()
     wait_for(client, job["id"], lambda j: j["status"] == "running" and "evaluating" in (j["message"] or ""), 120)
-    # The job runs niced (job_niceness, default 10) under its worker, so API requests go first.
+    # The job process runs at its worker's niceness plus job_niceness (WORKER_ENV sets it: 0 here, so that a
+    # busy machine does not starve the test's jobs; the service's default is 10).
+    job_niceness = int(WORKER_ENV["BALANCE_JOB_NICENESS"])
     niced = []
     for worker in (p for p in workers.processes if p.poll() is None):
-        expected = min(19, os.getpriority(os.PRIO_PROCESS, worker.pid) + 10)
-        niced += [os.getpriority(os.PRIO_PROCESS, child) == expected for child in children_of(worker.pid)]
-    assert any(niced)
+        expected = min(19, os.getpriority(os.PRIO_PROCESS, worker.pid) + job_niceness)
+        jobs = [c for c in children_of(worker.pid) if b"spawn_main" in Path(f"/proc/{c}/cmdline").read_bytes()]
+        niced += [os.getpriority(os.PRIO_PROCESS, child) == expected for child in jobs]
+    assert niced and all(niced)
     requested = client.post(f"/api/v1/jobs/{job['id']}/cancel").json()
     assert requested["cancel_requested"] is True
     cancelled = wait_for(client, job["id"], lambda j: j["status"] != "running", 30)

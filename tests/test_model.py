@@ -2,6 +2,7 @@
 
 import csv
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -20,7 +21,13 @@ REFERENCE = MODELS_DIR / "reference" / "gait10dof18musc_moment_arms.csv"
 
 @pytest.mark.parametrize("variant", ["planar", "free"])
 def test_committed_xml_is_what_the_generator_writes(variant):
-    assert model_path(variant).read_text() == build_mjcf(ModelOptions(pelvis_joint=variant))
+    """The same text, except that a number written with 5 decimals may differ by one in its last digit: the
+    generator's fits round at that digit, and numpy/scipy releases move a value across a rounding boundary."""
+    committed, generated = model_path(variant).read_text(), build_mjcf(ModelOptions(pelvis_joint=variant))
+    number = re.compile(r"-?\d+\.\d+(?:e-?\d+)?")
+    assert number.sub("#", committed) == number.sub("#", generated)
+    pairs = list(zip(number.findall(committed), number.findall(generated), strict=True))
+    assert max(abs(float(a) - float(b)) for a, b in pairs) <= 1.01e-5
 
 
 def test_free_pelvis_variant_has_six_pelvis_dofs():

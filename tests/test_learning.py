@@ -210,13 +210,13 @@ def test_evaluate_cli_on_shipped_controller_reports_documented_fields():
     assert "mean" in result["settle_time_s"]
     assert result["successes"] >= 1  # the shipped controller recovers from most of these states
     sway = result["residual_sway_m_per_s"]
-    assert 0.0 < sway["p10"] <= sway["median"] <= sway["p90"] < 0.1  # the shipped controllers keep a sway
+    assert 0.0 <= sway["p10"] <= sway["median"] <= sway["p90"] < 0.005  # the shipped controllers come to rest
     rest = result["rest_activation"]
     assert rest["successes"] == result["successes"] and len(rest["median"]) == 18
     assert all(rest["p10"][m] <= rest["median"][m] <= rest["p90"][m] <= 1.0 for m in rest["median"])
-    # The shipped method 1 chatters at rest: far above the quiet-standing targets, tibialis anterior included.
-    assert rest["sum_median"] > 2.0 and not rest["targets"]["sum"]["met"] and not rest["targets"]["all_met"]
-    assert rest["targets"]["tib_ant_max"]["value"] > 0.1
+    # The shipped method 1 rests quietly: within the summed-activation target, tibialis anterior silent.
+    assert rest["sum_median"] < 1.0 and rest["targets"]["sum"]["met"]
+    assert rest["targets"]["tib_ant_max"]["value"] < 0.05
 
 
 def test_sway_amplitude_reads_the_last_window_only():

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
-from service_fixtures import ROOT, migrated_database, new_key, settings_for
+from service_fixtures import ROOT, alive, children_of, migrated_database, new_key, settings_for
 from sqlalchemy import select
 
 from app.main import create_app
@@ -28,7 +28,7 @@ WORKER_ENV = {
     "BALANCE_POLL_SECONDS": "0.2",
     "BALANCE_CANCEL_GRACE_SECONDS": "1",
     "BALANCE_MAX_ATTEMPTS": "3",
-    "BALANCE_JOB_NICENESS": "0",  # jobs as nice as the test itself: on a busy machine +10 more starves them
+    "BALANCE_JOB_NICENESS": "1",  # jobs nearly as nice as the test itself: on a busy machine +10 starves them
     "OMP_NUM_THREADS": "1",
 }
 # 33 trials: the centre, then 8 rays x 4 rounds. Four rounds keep the job simulating for several seconds, so
@@ -64,27 +64,6 @@ class Workers:
                 process.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 process.kill()
-
-
-def children_of(pid: int) -> list[int]:
-    out = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                stat = (entry / "stat").read_text()
-            except OSError:
-                continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
-                out.append(int(entry.name))
-    return out
-
-
-def alive(pid: int) -> bool:
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
 @pytest.fixture(scope="module")
@@ -217,7 +196,7 @@ def test_cancel_a_running_job(service):
     # evaluating and the one that carries the cancel: 6 trials once did, on a fast day.
     job = client.post("/api/v1/jobs", json={"kind": "evaluate", "controller": "method1", "trials": 600}).json()
     wait_for(client, job["id"], lambda j: j["status"] == "running" and "evaluating" in (j["message"] or ""), 120)
-    # The job process runs at its worker's niceness plus job_niceness (WORKER_ENV sets it: 0 here, so that a
+    # The job process runs at its worker's niceness plus job_niceness (WORKER_ENV sets it: 1 here, so that a
     # busy machine does not starve the test's jobs; the service's default is 10).
     job_niceness = int(WORKER_ENV["BALANCE_JOB_NICENESS"])
     niced = []

@@ -24,8 +24,9 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+from scipy.linalg import expm, solve_discrete_are
 
-from engine.model.compiled import load_model, model_index
+from engine.model.compiled import OBSERVED_BODIES, load_model, model_index
 from engine.model.constants import GRAVITY
 from engine.provenance import CLASSICAL
 from engine.sim.config import EnvConfig
@@ -57,33 +58,15 @@ def pendulum_matrices(mass: float, height: float, kp: float, kv: float, dt: floa
     b = np.array([[0.0], [2 * kp / inertia]])
     augmented = np.zeros((3, 3))  # exp([[a, b], [0, 0]] dt) holds A and B
     augmented[:2, :2], augmented[:2, 2:] = a, b
-    phi = _expm(augmented * dt)
+    phi = expm(augmented * dt)
     return phi[:2, :2], phi[:2, 2:]
 
 
-def lqr_gain(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: float, iterations: int = 10_000) -> np.ndarray:
-    """Discrete-time LQR gain K (1, n) for u = -K s, by iterating the Riccati equation to its fixed point."""
-    p = q.copy()
-    for _ in range(iterations):
-        gain = np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a)
-        nxt = q + a.T @ p @ (a - b @ gain)
-        if np.allclose(nxt, p, rtol=1e-12, atol=1e-12):
-            break
-        p = nxt
-    return np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a)
-
-
-def _expm(x: np.ndarray) -> np.ndarray:
-    """Matrix exponential by scaling and squaring of a Taylor series (small, well-scaled matrices)."""
-    squarings = max(0, int(np.ceil(np.log2(max(np.abs(x).sum(axis=1).max(), 1e-12)))) + 4)
-    y = x / 2**squarings
-    out, term = np.eye(len(x)), np.eye(len(x))
-    for k in range(1, 16):
-        term = term @ y / k
-        out = out + term
-    for _ in range(squarings):
-        out = out @ out
-    return out
+def lqr_gain(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: float) -> np.ndarray:
+    """Discrete-time LQR gain K (1, n) for u = -K s, from the discrete algebraic Riccati equation."""
+    rr = np.array([[r]])
+    p = solve_discrete_are(a, b, q, rr)
+    return np.linalg.solve(rr + b.T @ p @ b, b.T @ p @ a)
 
 
 @dataclass
@@ -102,7 +85,7 @@ class LQRController:
         qpos = standing_qpos(m, *self.env_config.target_posture)
         hold = static_holding(m, qpos)["tau"][:3]  # right side; the pose is symmetric
         self.feedforward = np.asarray(self.env_config.target_posture) + hold / self.env_config.kp
-        bodies = [m.sensor_objid[m.sensor(f"pos/{b}").id] for b in _OBSERVED_BODIES]
+        bodies = [m.body(b).id for b in OBSERVED_BODIES]
         self.weights = m.body_mass[bodies] / m.body_mass[bodies].sum()
         d = mujoco.MjData(m)
         d.qpos[:] = qpos
@@ -119,7 +102,7 @@ class LQRController:
 
     def com_state(self, obs: np.ndarray) -> np.ndarray:
         """obs (N, >= 28) -> (N, 2): COM x relative to the mean foot COM at the start (m), COM x velocity."""
-        n = len(_OBSERVED_BODIES)
+        n = len(OBSERVED_BODIES)
         x = obs[:, 0 : 2 * n : 2] @ self.weights
         v = obs[:, 2 * n : 4 * n : 2] @ self.weights
         return np.stack([x, v], axis=1)
@@ -133,7 +116,3 @@ class LQRController:
 
     def coordinator(self) -> Coordinator:
         return ExactCoordinator()
-
-
-_OBSERVED_BODIES = ("pelvis", "femur_r", "tibia_r", "foot_r", "femur_l", "tibia_l", "foot_l")
-"""The bodies of the observation's COM block, in its order (engine.sim.balance_env)."""

@@ -16,6 +16,8 @@ SIDES = ("r", "l")
 LEG_JOINTS = ("hip_flexion", "knee_angle", "ankle_angle")
 MUSCLE_NAMES = ("hamstrings", "bifemsh", "glut_max", "iliopsoas", "rect_fem", "vasti", "gastroc", "soleus", "tib_ant")
 SIDED_MUSCLE_NAMES = tuple(f"{mu}_{s}" for s in SIDES for mu in MUSCLE_NAMES)
+OBSERVED_BODIES = ("pelvis", *(f"{b}_{s}" for s in SIDES for b in ("femur", "tibia", "foot")))
+"""The bodies whose COMs the observation holds, in its order (ModelIndex.sensor_body_pos)."""
 """(18,) the model's muscles, right side first, as its tendons are ordered."""
 SIDED_JOINT_NAMES = tuple(f"{j}_{s}" for s in SIDES for j in LEG_JOINTS)
 """(6,) the actuated joints, right side first: the order of desired torques and of A's rows."""
@@ -84,7 +86,7 @@ def model_index(m: mujoco.MjModel) -> ModelIndex:
     muscles = SIDED_MUSCLE_NAMES
     if tuple(m.tendon(i).name for i in range(m.ntendon)) != muscles:
         raise ValueError("tendon order differs from the expected muscle order")
-    bodies = ["pelvis"] + [f"{b}_{s}" for s in SIDES for b in ("femur", "tibia", "foot")]
+    bodies = OBSERVED_BODIES
     first, last = m.sensor(f"len/{muscles[0]}").adr[0], m.sensor(f"len/{muscles[-1]}").adr[0]
     vfirst = m.sensor(f"vel/{muscles[0]}").adr[0]
     planar = m.joint(0).type != mujoco.mjtJoint.mjJNT_FREE

@@ -199,8 +199,9 @@ class BatchedBalanceEnv:
 
     def _features_of(self, muscles: MuscleParameters) -> np.ndarray:
         strength = muscles.max_force / self.healthy.max_force
-        tau = [muscles.tau_act[0] / self.healthy.tau_act[0], muscles.tau_deact[0] / self.healthy.tau_deact[0]]
-        return np.concatenate([strength, tau])
+        tau_act = muscles.tau_act[:1] / self.healthy.tau_act[0]
+        tau_deact = muscles.tau_deact[:1] / self.healthy.tau_deact[0]
+        return profile_features(strength[None], tau_act, tau_deact)[0]
 
     # ----------------------------------------------------------------------------------- stepping
     def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:

@@ -194,7 +194,7 @@ def _subject_context(session: Session, clinic: Clinic, subject_id: int, margins:
         # The newest region first: the margin form's default.
         "query_region_ids": [r.id for r in reversed(regions)] + ([reference.id] if reference else []),
         "jobs": session.scalars(clinic_jobs(clinic.id, ACTIVE_JOB_STATUSES, subject.id)).all(),
-        "controllers": [c.name for c in all_controllers(session)],
+        "controllers": list(dict.fromkeys(c.name for c in all_controllers(session, clinic.id))),
         "default_controller": DEFAULT_CONTROLLER,
         "trials": TRIALS_INPUT,
         "states": _state_rows(margins) if margins else [],

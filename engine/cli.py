@@ -18,7 +18,7 @@ from engine.options import add_flags, float_range, from_flags, int_range
 from engine.sim.config import EnvConfig
 from engine.sim.rewards import RewardConfig
 
-TRAIN_TASK_FLAGS = ("kp", "kv", "target_smoothing_s")
+TRAIN_TASK_FLAGS = ("kp", "kv", "symmetric_action", "target_smoothing_s")
 """The EnvConfig fields `balance train` takes as flags (with every RewardConfig field)."""
 
 
@@ -149,7 +149,12 @@ def cmd_train(args: argparse.Namespace) -> int:
     config = from_flags(TrainConfig, args)
     init_from = Path(args.init_from) if args.init_from else None
     env_config = from_flags(EnvConfig, args, only=TRAIN_TASK_FLAGS, reward=from_flags(RewardConfig, args))
-    meta = train(Path(args.out), config, resume=args.resume, init_from=init_from, env_config=env_config)
+    profile = load_profile(args.profile) if args.profile else None
+    if profile is not None and config.patient_profiles:
+        raise UsageError("--profile trains on one patient, --patient-profiles over many: give one of them")
+    meta = train(
+        Path(args.out), config, resume=args.resume, init_from=init_from, env_config=env_config, profile=profile
+    )
     _print(
         {k: meta[k] for k in ("name", "method", "iterations", "transitions", "wall_time_s", "best_training_success")},
         args.json,
@@ -415,7 +420,11 @@ def command_line() -> CommandLine:
     tr.add_argument(
         "--init-from",
         help="start from this controller's networks (method 3: method 2 from e.g. trained/method1; method 1 or 2: "
-        "fine-tune it)",
+        "fine-tune it; with --patient-profiles true a healthy controller's, widened to observe the profile)",
+    )
+    tr.add_argument(
+        "--profile",
+        help="JSON muscle profile: train on this patient's muscles (a retrained condition); healthy by default",
     )
     add_flags(tr, RewardConfig)
     add_flags(tr, EnvConfig, only=TRAIN_TASK_FLAGS)

@@ -134,3 +134,65 @@ def test_a_healthy_controller_is_not_adapted_to_a_patient():
     assert profile_adaptation(shipped, MuscleProfile()) == "trained on this profile"
     assert profile_adaptation(shipped, MuscleProfile(strength=0.7)) == "not adapted"
     assert profile_adaptation("lqr", MuscleProfile(strength=0.7)) == "not learned"
+
+
+SHIPPED_METHOD1 = Path(__file__).parents[1] / "trained" / "method1"
+
+
+def test_a_conditioned_controller_starts_with_method_1s_targets_on_both_sides():
+    """Widened from the healthy method 1, the conditioned networks act as method 1 does on both legs and give
+    its value, whatever profile they observe, until training teaches them otherwise."""
+    config = TrainConfig(workers=1, envs_per_worker=4, patient_profiles=True)
+    trainer = Trainer(Path("unused"), config, log=lambda *_: None)
+    trainer.load_networks(SHIPPED_METHOD1)
+    method1 = load_controller(SHIPPED_METHOD1)
+    env = BatchedBalanceEnv(3, trainer.base_env_config, ExactCoordinator(), seed=0)
+    env.set_profiles(np.arange(3), np.array([[1.0] * 18, [0.5] * 18, [1.0] * 9 + [0.0] * 9]), np.ones(3), np.ones(3))
+    obs = env.reset(initial_ankle=np.array([[0.05, 0.0], [0.12, -0.2], [0.08, 0.3]]))
+    assert obs.shape == (3, BODY_OBSERVATION_DIM + PROFILE_FEATURES)
+    with torch.no_grad():
+        x = torch.as_tensor(trainer.norm(obs), dtype=torch.float32)
+        widened = trainer.model.policy(x).numpy()
+        value = trainer.model.value(x).numpy()
+        y = torch.as_tensor(method1.norm(obs[:, :BODY_OBSERVATION_DIM]), dtype=torch.float32)
+        original = method1.policy.policy(y).numpy()
+        original_value = method1.policy.value(y).numpy()
+    np.testing.assert_allclose(widened[:, :3], original, atol=1e-6)
+    np.testing.assert_allclose(widened[:, 3:], original, atol=1e-6)
+    np.testing.assert_allclose(value, original_value, atol=1e-6)
+    assert np.ptp(obs[:, -PROFILE_FEATURES:-2]) == 1.0  # the observed profiles do differ
+    strength, tau = trainer.norm.mean[-PROFILE_FEATURES:-2], trainer.norm.mean[-2:]  # the training distribution's
+    assert np.all((strength > 0.6) & (strength < 0.9)) and np.all((tau > 1.05) & (tau < 1.3))
+
+
+def test_only_a_healthy_controller_widens_to_a_conditioned_one():
+    trainer = Trainer(Path("unused"), TrainConfig(workers=1, envs_per_worker=4), log=lambda *_: None)
+    trainer.load_networks(SHIPPED_METHOD1)  # same sizes: loaded as they are
+    bigger = Trainer(
+        Path("unused"),
+        TrainConfig(workers=1, envs_per_worker=4),
+        env_config=EnvConfig(symmetric_action=False),
+        log=lambda *_: None,
+    )
+    with pytest.raises(ValueError, match="only a healthy controller can be widened"):
+        bigger.load_networks(SHIPPED_METHOD1)
+
+
+def test_a_controller_retrained_on_one_patient_knows_its_profile(tmp_path):
+    weak = MuscleProfile(side_strength={"l": 0.7})
+    config = TrainConfig(iterations=1, workers=1, envs_per_worker=4, mcn_pretrain_transitions=64, mcn_pretrain_steps=5)
+    ppo = PPOConfig(transitions_per_iteration=64, epochs=1, minibatch_size=32)
+    trainer = Trainer(tmp_path, config, ppo, EnvConfig(symmetric_action=False), log=lambda *_: None, profile=weak)
+    trainer.run()
+    save_controller(tmp_path, trainer.env_config(), trainer.ppo, trainer.model, trainer.norm, trainer.mcn)
+    assert trainer.write_metadata()["profile"]["side_strength"] == {"l": 0.7}
+    assert profile_adaptation(tmp_path, weak) == "trained on this profile"
+    assert profile_adaptation(tmp_path, MuscleProfile()) == "not adapted"
+    assert profile_adaptation(tmp_path, MuscleProfile(side_strength={"l": 0.6})) == "not adapted"
+    resumed = Trainer.resume(tmp_path, log=lambda *_: None)
+    assert resumed.profile == weak
+    np.testing.assert_allclose(  # the rollout workers drive the patient's muscles: its left side at 70%
+        weak.muscles().packed[0, 9:] / MuscleParameters.from_tables().packed[0, 9:], 0.7
+    )
+    with pytest.raises(ValueError, match="exclude each other"):
+        Trainer(tmp_path, replace(config, patient_profiles=True), profile=weak)

@@ -197,15 +197,20 @@ PROFILE_ADAPTATIONS = (
 def profile_adaptation(spec: str | Path, profile: MuscleProfile) -> str:
     """One of PROFILE_ADAPTATIONS: a built-in controller is 'not learned'; a controller trained over a
     profile distribution (its metadata's profile_distribution) is 'within its training range' of a profile it
-    can draw and an 'extrapolation' otherwise; a controller trained on the healthy model alone is 'trained on
-    this profile' for the healthy profile and 'not adapted' to any other (a healthy nervous system driving a
-    patient's muscles)."""
+    can draw and an 'extrapolation' otherwise; a controller trained on one profile (its metadata's profile,
+    healthy when it has none) is 'trained on this profile' for that one and 'not adapted' to any other (a
+    healthy nervous system driving a patient's muscles)."""
     if str(spec) in BUILT_IN_CONTROLLERS:
         return "not learned"
-    distribution = read_metadata(spec).get("profile_distribution")
-    if distribution:
+    metadata = read_metadata(spec)
+    if distribution := metadata.get("profile_distribution"):
         return "within its training range" if ProfileDistribution(**distribution).covers(profile) else "extrapolation"
-    return "trained on this profile" if profile.is_healthy() else "not adapted"
+    trained_on = MuscleProfile(**metadata["profile"]) if metadata.get("profile") else MuscleProfile()
+    same = np.array_equal(trained_on.strength_vector(), profile.strength_vector()) and (
+        trained_on.tau_act_scale,
+        trained_on.tau_deact_scale,
+    ) == (profile.tau_act_scale, profile.tau_deact_scale)
+    return "trained on this profile" if same else "not adapted"
 
 
 def make_env(controller: Controller, n_envs: int, seed: int | None = None, muscles=None) -> BatchedBalanceEnv:

@@ -25,10 +25,12 @@ from engine.learn.controller import dataclass_from_dict, env_config_from_dict, l
 from engine.learn.mcn_training import CoordinationBuffer, tracking_error, train_mcn
 from engine.learn.ppo import ActorCritic, PPOConfig, RunningNorm, gae_advantages, ppo_update
 from engine.learn.sampler import SUCCESS, RolloutRequest, Sampler, rollout_worker_args, start_sampler
+from engine.learn.widen import widen_actor_critic, widen_norm
 from engine.model.constants import physics_hz
 from engine.provenance import git_commit
 from engine.sim.balance_env import TERMINATION_REASONS, EnvConfig, action_dim, observation_dim
 from engine.sim.coordination import MCNConfig, MuscleCoordinationNet
+from engine.sim.profiles import PROFILE_FEATURES, MuscleProfile, profile_features
 
 CHECKPOINT_FILE = "checkpoint.pt"
 CURVE_FILE = "curve.csv"
@@ -56,8 +58,14 @@ class Trainer:
         env_config: EnvConfig | None = None,
         init_from: Path | None = None,
         log=print,
+        profile: MuscleProfile | None = None,
     ):
+        """profile: one patient's muscles to train on (a condition of the paper's section 3); healthy by
+        default. Not with config.patient_profiles, which draws a patient for every episode."""
+        if profile is not None and config.patient_profiles:
+            raise ValueError("a fixed profile and patient_profiles exclude each other")
         self.out, self.config, self.log = out, config, log
+        self.profile = None if profile is None or profile.is_healthy() else profile
         self.ppo = ppo or PPOConfig()
         self.base_env_config = env_config or EnvConfig()
         if config.patient_profiles:  # one side may be weaker: each side gets its own targets
@@ -91,7 +99,13 @@ class Trainer:
         seed = self.config.seed + 7919 * (self.state.iteration + 1)
         c = self.config
         args = rollout_worker_args(
-            c.workers, self.env_config(), self.ppo, c.envs_per_worker, seed, profiles=c.profiles()
+            c.workers,
+            self.env_config(),
+            self.ppo,
+            c.envs_per_worker,
+            seed,
+            muscles=self.profile.muscles() if self.profile else None,
+            profiles=c.profiles(),
         )
         self.pool = start_sampler(args)
 
@@ -111,6 +125,7 @@ class Trainer:
             "mcn_report": self.mcn_report,
             "rng": self.rng.bit_generator.state,
             "buffer": self.buffer.latest(CHECKPOINT_TUPLES),
+            "profile": self.profile.model_dump() if self.profile else None,
         }
         tmp = self.out / (CHECKPOINT_FILE + ".tmp")
         torch.save(payload, tmp)
@@ -129,6 +144,7 @@ class Trainer:
             dataclass_from_dict(PPOConfig, saved["ppo"]),
             env_config_from_dict(saved["env_config"]),
             log=log,
+            profile=MuscleProfile(**saved["profile"]) if saved.get("profile") else None,
         )
         trainer.model.load_state_dict(saved["model"])
         trainer.optimiser.load_state_dict(saved["optimiser"])
@@ -148,12 +164,35 @@ class Trainer:
         own architecture (its forward function) and trains with the current leak, so that an output that
         died in an architecture-1 network can come back."""
         saved = torch.load(directory / "controller.pt", weights_only=True)
-        self.model.load_state_dict(saved["policy"])
-        self.norm = RunningNorm.from_state_dict(saved["norm"])
+        policy, norm = saved["policy"], saved["norm"]
+        if saved["obs_dim"] != self.obs_dim or saved["act_dim"] != self.model.log_std.shape[0]:
+            policy, norm = self._widened(saved)
+        self.model.load_state_dict(policy)
+        self.norm = RunningNorm.from_state_dict(norm)
         own = MCNConfig.from_dict(saved.get("mcn_config"))
         self.mcn = load_mcn(saved, replace(own, leak=MCNConfig().leak))
         self.optimiser = torch.optim.Adam(self.model.parameters(), lr=self.ppo.learning_rate)
         self.mcn_optimiser = torch.optim.Adam(self.mcn.parameters(), lr=self.config.mcn_learning_rate)
+
+    def _widened(self, saved: dict) -> tuple[dict, dict]:
+        """A healthy controller's networks widened to this conditioned one's (engine.learn.widen): the
+        profile columns normalised by the training distribution's own statistics."""
+        distribution = self.config.profiles()
+        extra = self.obs_dim - saved["obs_dim"]
+        if distribution is None or extra != PROFILE_FEATURES:
+            raise ValueError(
+                f"--init-from: its networks observe {saved['obs_dim']} values and act on {saved['act_dim']} "
+                f"targets, this task {self.obs_dim} and {self.model.log_std.shape[0]}: only a healthy controller "
+                "can be widened, to one trained over patient profiles"
+            )
+        features = profile_features(*distribution.sample(np.random.default_rng(self.config.seed), 20_000))
+        policy = widen_actor_critic(saved["policy"], len(self.ppo.hidden), self.obs_dim, self.model.log_std.shape[0])
+        norm = widen_norm(saved["norm"], features.mean(axis=0), features.var(axis=0) + 1e-6)
+        self.log(
+            f"widened {saved['obs_dim']} -> {self.obs_dim} observations, {saved['act_dim']} -> "
+            f"{self.model.log_std.shape[0]} targets: the same targets as the controller it starts from"
+        )
+        return policy, norm
 
     # ------------------------------------------------------------------------------ the loop
     def request_stop(self, *_) -> None:
@@ -372,6 +411,7 @@ class Trainer:
             "env_config": asdict(self.env_config()),
             "mcn": self.mcn_report,
             "profile_distribution": asdict(p) if (p := self.config.profiles()) else None,
+            "profile": self.profile.model_dump() if self.profile else None,
             **(extra or {}),
         }
         (self.out / "metadata.json").write_text(json.dumps(meta, indent=2))
@@ -414,13 +454,14 @@ def train(
     init_from: Path | None = None,
     log=print,
     env_config: EnvConfig | None = None,
+    profile: MuscleProfile | None = None,
 ) -> dict:
-    """Train (or resume, with the checkpoint's task) into `out`; save the final networks as the controller,
-    keep `best/`."""
+    """Train (or resume, with the checkpoint's task and profile) into `out` on `profile`'s muscles (healthy by
+    default); save the final networks as the controller, keep `best/`."""
     if resume and (out / CHECKPOINT_FILE).exists():
         trainer = Trainer.resume(out, config.iterations, log)
     else:
-        trainer = Trainer(out, config, env_config=env_config, init_from=init_from, log=log)
+        trainer = Trainer(out, config, env_config=env_config, init_from=init_from, log=log, profile=profile)
     trainer.run()
     if trainer.state.curve:
         (out / "curve.html").write_text(curve_html(trainer.state.curve, out.name))

@@ -1,0 +1,74 @@
+#!/usr/bin/env bash
+# Train and measure the patient controllers of docs/patients.md, one job after another.
+#
+# Usage, from the repository root with the project's environment active:
+#   trained/patients.sh JOB [JOB ...]
+# Jobs:
+#   CONDITION          method 1 retrained on trained/conditions/CONDITION/profile.json (weak30,
+#                      slow_activation: 3 targets; left_weak30, left_paralysed, healthy_per_side: 6, one set a
+#                      side), then its 1000-trial region on those muscles into trained/conditions/CONDITION/region
+#   seed1              method 1 again with seed 1 (the seed floor), and its healthy region
+#   no_xcom, no_upright
+#                      method 1 without the XcoM or the upright reward term (the paper's ablations), and region
+#   adaptive-regions   trained/adaptive's 1000-trial region on every condition's muscles
+#   healthy-regions    trained/method1's region on the muscles of every patient condition that has none yet
+# Every training runs 167 iterations (trained/method1's) on one rollout worker of 32 environments, seed 0
+# unless named; WORKERS (default 1) sets the region workers. A training that stops early resumes where it
+# stopped when its job is run again.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+WORKERS="${WORKERS:-1}"
+ITERATIONS=167
+
+train() {  # train OUT [balance train flags...]
+    local out=$1
+    shift
+    mkdir -p "$out"
+    local resume=()
+    [ -f "$out/checkpoint.pt" ] && resume=(--resume)
+    balance train --method 1 --workers 1 --envs-per-worker 32 --iterations "$ITERATIONS" --out "$out" \
+        "${resume[@]}" "$@" >> "$out/train.log" 2>&1
+    echo "trained $out"
+}
+
+region() {  # region CONTROLLER OUT PROFILE
+    mkdir -p "$2"
+    balance region --controller "$1" --seed 0 --workers "$WORKERS" --trials 1000 --out "$2" --profile "$3" \
+        > "$2/region.log" 2>&1
+    echo "region $2"
+}
+
+HEALTHY=trained/conditions/healthy_per_side/profile.json
+CONDITIONS=(weak30 slow_activation left_weak30 left_paralysed healthy_per_side)
+
+condition() {
+    local dir=trained/conditions/$1 flags=()
+    case $1 in left_* | healthy_per_side) flags=(--symmetric-action false) ;; esac
+    train "$dir" --seed 0 --profile "$dir/profile.json" "${flags[@]}"
+    region "$dir" "$dir/region" "$dir/profile.json"
+}
+
+for job in "$@"; do
+    case $job in
+        seed1)
+            train trained/experiments/method1_seed1 --seed 1
+            region trained/experiments/method1_seed1 trained/experiments/method1_seed1/region "$HEALTHY" ;;
+        no_xcom | no_upright)
+            dir=trained/experiments/ablation_$job
+            train "$dir" --seed 0 "--w-${job#no_}" 0
+            region "$dir" "$dir/region" "$HEALTHY" ;;
+        adaptive-regions)
+            for c in "${CONDITIONS[@]}"; do
+                region trained/adaptive "trained/adaptive/conditions/$c" "trained/conditions/$c/profile.json"
+            done ;;
+        healthy-regions)
+            for c in "${CONDITIONS[@]:0:4}"; do
+                out=trained/method1/profiles/$c
+                [ -f "$out/region.json" ] || region trained/method1 "$out" "trained/conditions/$c/profile.json"
+            done ;;
+        *)
+            [ -f "trained/conditions/$job/profile.json" ] || { echo "unknown job $job" >&2; exit 2; }
+            condition "$job" ;;
+    esac
+done

@@ -220,13 +220,7 @@ def load_profile(path: str):
 def cmd_report(args: argparse.Namespace) -> int:
     from engine.analyses.paper_report import paper_report
 
-    regions = {}
-    for item in args.region or []:
-        label, _, path = item.partition("=")
-        if not path:
-            raise SystemExit(f"--region expects LABEL=PATH/region.json, got {item!r}")
-        regions[label.replace("_", " ")] = Path(path)
-    result = paper_report(args.controller, Path(args.out), regions, args.seed, args.successes)
+    result = paper_report(args.controller, Path(args.out), labelled_regions(args.region), args.seed, args.successes)
     _print({"out": str(Path(args.out) / "report.html"), "leans": result["leans"]}, args.json)
     return 0
 
@@ -240,6 +234,34 @@ def cmd_rest_muscles(args: argparse.Namespace) -> int:
     if args.out:
         Path(args.out).write_text(json.dumps(result, indent=2))
     _print(result, args.json)
+    return 0
+
+
+def labelled_regions(items: list[str] | None) -> dict[str, Path]:
+    """--region LABEL=PATH/region.json flags as {label: path}; underscores in a label read as spaces."""
+    regions = {}
+    for item in items or []:
+        label, _, path = item.partition("=")
+        if not path:
+            raise UsageError(f"--region expects LABEL=PATH/region.json, got {item!r}")
+        regions[label.replace("_", " ")] = Path(path)
+    return regions
+
+
+def cmd_conditions(args: argparse.Namespace) -> int:
+    from engine.analyses.conditions import condition_result, read_region, write_condition
+
+    regions = {label: read_region(path) for label, path in labelled_regions(args.region).items()}
+    for flag, label in (("--healthy", args.healthy), ("--retrained", args.retrained)):
+        if label is not None and label.replace("_", " ") not in regions:
+            raise UsageError(f"{flag} {label}: not one of the --region labels ({', '.join(regions)})")
+    retrained = args.retrained.replace("_", " ") if args.retrained else None
+    try:
+        result = condition_result(args.title, regions, args.healthy.replace("_", " "), retrained)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    paths = write_condition(Path(args.out), result, regions)
+    _print({"rows": result["rows"], **{k: str(v) for k, v in paths.items()}}, args.json)
     return 0
 
 
@@ -493,6 +515,21 @@ def command_line() -> CommandLine:
     rm.add_argument("--out", help="also write the JSON here")
     rm.add_argument("--json", action="store_true", help=JSON_HELP)
     rm.set_defaults(fn=cmd_rest_muscles)
+
+    cd = sub.add_parser(
+        "conditions",
+        help="one patient condition's regions over the healthy one (the paper's Figures 11 and 12): areas, reach, "
+        "where the region is lost, IoU with the retrained controller",
+    )
+    cd.add_argument(
+        "--region", action="append", required=True, help="LABEL=DIR/region.json (repeatable; dense, matched sampling)"
+    )
+    cd.add_argument("--healthy", required=True, help="label of the healthy reference region")
+    cd.add_argument("--retrained", help="label of the controller retrained on the condition (IoU against it)")
+    cd.add_argument("--title", required=True, help="page title, e.g. 'All muscles 30% weaker'")
+    cd.add_argument("--out", required=True, help="output directory (condition.json, condition.html)")
+    cd.add_argument("--json", action="store_true", help=JSON_HELP)
+    cd.set_defaults(fn=cmd_conditions)
 
     dr = sub.add_parser(
         "dose-response",

@@ -12,6 +12,7 @@
 #                      method 1 without the XcoM or the upright reward term (the paper's ablations), and region
 #   adaptive-regions   trained/adaptive's 1000-trial region on every condition's muscles
 #   healthy-regions    trained/method1's region on the muscles of every patient condition that has none yet
+#   pages              trained/conditions/CONDITION/page: balance conditions over every region there is of it
 # Every training runs 167 iterations (trained/method1's) on one rollout worker of 32 environments, seed 0
 # unless named; WORKERS (default 1) sets the region workers. A training that stops early resumes where it
 # stopped when its job is run again.
@@ -49,6 +50,31 @@ condition() {
     region "$dir" "$dir/region" "$dir/profile.json"
 }
 
+declare -A TITLES=(
+    [weak30]="All muscles 30% weaker"
+    [slow_activation]="Activation and deactivation 50% slower"
+    [left_weak30]="Left side 30% weaker (hemiparesis)"
+    [left_paralysed]="Left side at 0% (hemiplegia)"
+    [healthy_per_side]="Healthy, one set of targets a side"
+)
+
+page() {  # page CONDITION: the regions that exist, over the healthy reference trained the same way
+    local c=$1 healthy=trained/method1/profiles/healthy/region.json
+    case $c in left_* | healthy_per_side) healthy=trained/conditions/healthy_per_side/region/region.json ;; esac
+    local args=(--region "healthy=$healthy" --healthy healthy)
+    local retrained=trained/conditions/$c/region/region.json
+    if [ -f "$retrained" ] && [ "$c" != healthy_per_side ]; then
+        args+=(--region "retrained=$retrained" --retrained retrained)
+    fi
+    local other=trained/method1/profiles/$c/region.json
+    [ -f "$other" ] && [ "$c" != healthy_per_side ] && args+=(--region "healthy controller, not adapted=$other")
+    other=trained/adaptive/conditions/$c/region.json
+    [ -f "$other" ] && args+=(--region "conditioned (trained/adaptive)=$other")
+    balance conditions "${args[@]}" --title "${TITLES[$c]}" --out "trained/conditions/$c/page" --json \
+        > /dev/null
+    echo "page trained/conditions/$c/page"
+}
+
 for job in "$@"; do
     case $job in
         seed1)
@@ -62,6 +88,8 @@ for job in "$@"; do
             for c in "${CONDITIONS[@]}"; do
                 region trained/adaptive "trained/adaptive/conditions/$c" "trained/conditions/$c/profile.json"
             done ;;
+        pages)
+            for c in "${CONDITIONS[@]}"; do page "$c"; done ;;
         healthy-regions)
             for c in "${CONDITIONS[@]:0:4}"; do
                 out=trained/method1/profiles/$c

@@ -53,7 +53,7 @@ def _limiting_figure(area_pct: float, reach: dict, reference_reach: dict) -> tup
     return name, figures[name]
 
 
-def _reach(region: BaseGeometry) -> dict:
+def zero_velocity_reach(region: BaseGeometry) -> dict:
     """Reach along the zero-velocity line: forward (toes) and backward (heel), cm and share of foot length."""
     cut = zero_velocity_range(region)
     forward = max(cut["x_max_m"], 0.0) if cut["x_max_m"] is not None else 0.0
@@ -71,7 +71,7 @@ def _share(part: float, whole: float) -> float:
     return 100.0 * part / whole if whole > 0 else 0.0
 
 
-def _lost(region: BaseGeometry, reference: BaseGeometry) -> dict:
+def area_lost(region: BaseGeometry, reference: BaseGeometry) -> dict:
     """Where the reference's area is missing from the region, as % of the reference area."""
     lost = reference.difference(region)
     whole = reference.area
@@ -102,8 +102,8 @@ def _where_lost_text(lost: dict) -> str:
 def clinical_summary(region: BaseGeometry, reference: BaseGeometry) -> dict:
     """PBR of a region against the PBR of a healthy reference: area %, reach, where it was lost, a reading."""
     area_pct = _share(region.area, reference.area)
-    reach, reference_reach = _reach(region), _reach(reference)
-    lost = _lost(region, reference)
+    reach, reference_reach = zero_velocity_reach(region), zero_velocity_reach(reference)
+    lost = area_lost(region, reference)
     limiting, limiting_pct = _limiting_figure(area_pct, reach, reference_reach)
     level = reading(limiting_pct)
     also = "" if limiting == "area" else f", and its {limiting} {limiting_pct:.0f}% of the healthy one"

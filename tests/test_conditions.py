@@ -34,6 +34,8 @@ def test_a_condition_page_measures_each_region_against_the_healthy_one(tmp_path)
     page = paths["html"].read_text()
     assert "IoU PBR / BR with retrained" in page and page.count("<tr><th>") == 4  # the header and three regions
     assert json.loads(paths["json"].read_text())["rows"][2]["label"] == "slow"
+    table = paths["markdown"].read_text().splitlines()
+    assert len(table) == 5 and table[3].startswith("| weak | not adapted | 67.2% |")
 
 
 def test_regions_of_different_sampling_are_not_compared(tmp_path):

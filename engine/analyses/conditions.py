@@ -158,9 +158,24 @@ def condition_html(result: dict, figure: go.Figure) -> str:
     )
 
 
+def condition_markdown(result: dict) -> str:
+    """The page's table as Markdown, for the docs."""
+    names = [name for name, _ in TABLE_COLUMNS]
+    lines = [
+        f"| region | adaptation | {' | '.join(names)} |",
+        "|" + "---|" * (len(names) + 2),
+        *(
+            f"| {r['label']} | {r['profile_adaptation']} | {' | '.join(cell(r) for _, cell in TABLE_COLUMNS)} |"
+            for r in result["rows"]
+        ),
+    ]
+    return "\n".join(lines) + "\n"
+
+
 def write_condition(out: Path, result: dict, regions: dict[str, dict]) -> dict[str, Path]:
     out.mkdir(parents=True, exist_ok=True)
-    paths = {"json": out / "condition.json", "html": out / "condition.html"}
+    paths = {"json": out / "condition.json", "html": out / "condition.html", "markdown": out / "condition.md"}
     paths["json"].write_text(json.dumps(result, indent=2))
     paths["html"].write_text(condition_html(result, condition_figure(result, regions)))
+    paths["markdown"].write_text(condition_markdown(result))
     return paths

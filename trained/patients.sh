@@ -61,6 +61,7 @@ declare -A TITLES=(
 page() {  # page CONDITION: the regions that exist, over the healthy reference trained the same way
     local c=$1 healthy=trained/method1/profiles/healthy/region.json
     case $c in left_* | healthy_per_side) healthy=trained/conditions/healthy_per_side/region/region.json ;; esac
+    [ -f "$healthy" ] || { echo "page $c: no $healthy yet" >&2; return 0; }
     local args=(--region "healthy=$healthy" --healthy healthy)
     local retrained=trained/conditions/$c/region/region.json
     if [ -f "$retrained" ] && [ "$c" != healthy_per_side ]; then

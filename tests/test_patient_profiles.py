@@ -196,3 +196,23 @@ def test_a_controller_retrained_on_one_patient_knows_its_profile(tmp_path):
     )
     with pytest.raises(ValueError, match="exclude each other"):
         Trainer(tmp_path, replace(config, patient_profiles=True), profile=weak)
+
+
+def test_the_shipped_conditioned_controller_acts_on_the_profile_it_observes():
+    """trained/adaptive reads the patient's profile: the same body state with another profile gives other
+    targets, and the same initial state ends otherwise on other muscles."""
+    from engine.trials.simulate import run_trial
+
+    shipped = Path(__file__).parents[1] / "trained" / "adaptive"
+    controller = load_controller(shipped)
+    assert controller.env_config.profile_observation and controller.policy.policy[0].in_features == 48
+    env = BatchedBalanceEnv(2, controller.env_config, ExactCoordinator(), seed=0)
+    env.set_profiles(np.arange(2), np.array([[1.0] * 18, [1.0] * 9 + [0.3] * 9]), np.ones(2), np.ones(2))
+    obs = env.reset(initial_ankle=np.array([[0.1, 0.0], [0.1, 0.0]]))
+    np.testing.assert_array_equal(obs[0, :BODY_OBSERVATION_DIM], obs[1, :BODY_OBSERVATION_DIM])
+    targets = controller.targets(obs)
+    assert np.abs(targets[0] - targets[1]).max() > 1e-3
+    healthy = run_trial(controller, 0.1, 0.0, 3.0)
+    paralysed = run_trial(controller, 0.1, 0.0, 3.0, MuscleProfile(side_strength={"l": 0.0}).muscles())
+    assert healthy.reason in ("time_limit", "settled")
+    assert paralysed.reason in ("slide", "lift", "fall") and paralysed.end_time < 3.0

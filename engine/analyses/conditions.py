@@ -18,6 +18,7 @@ from pathlib import Path
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 from shapely.geometry.base import BaseGeometry
+from shapely.ops import unary_union
 
 from engine.region.figure import outline, reference_lines
 from engine.region.geometry import from_geojson, iou
@@ -87,8 +88,11 @@ def condition_figure(result: dict, regions: dict[str, dict]) -> go.Figure:
     """PBR (left) and BR (right) of every region over the healthy one, with the LIP limits."""
     fig = make_subplots(rows=1, cols=2, subplot_titles=("PBR (initial states)", "BR (trajectories)"), shared_yaxes=True)
     omega = next(iter(regions.values()))["figures"]["omega_per_s"]
+    every = unary_union([p for r in regions.values() for p in (_polygons(r)["pbr"], _polygons(r)["br"])])
+    x_lo, v_lo, x_hi, v_hi = every.bounds if not every.is_empty else (-0.1, -0.5, 0.2, 0.5)
+    x_range = (x_lo - 0.02, x_hi + 0.02)
     for col in (1, 2):
-        for line in reference_lines(omega, (-0.15, 0.25), showlegend=col == 1):
+        for line in reference_lines(omega, x_range, showlegend=col == 1):
             fig.add_trace(line, 1, col)
     for k, (label, region) in enumerate(regions.items()):
         polygons = _polygons(region)
@@ -108,8 +112,8 @@ def condition_figure(result: dict, regions: dict[str, dict]) -> go.Figure:
                 1,
                 col,
             )
-    fig.update_xaxes(title_text="COM x relative to the ankle (m)", range=[-0.15, 0.25])
-    fig.update_yaxes(title_text="COM velocity (m/s)", range=[-0.8, 0.8], row=1, col=1)
+    fig.update_xaxes(title_text="COM x relative to the ankle (m)", range=list(x_range))
+    fig.update_yaxes(title_text="COM velocity (m/s)", range=[v_lo - 0.05, v_hi + 0.05], row=1, col=1)
     fig.update_layout(title=result["title"], height=560, width=1200)
     return fig
 

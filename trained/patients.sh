@@ -59,10 +59,14 @@ declare -A TITLES=(
 )
 
 page() {  # page CONDITION: the regions that exist, over the healthy reference trained the same way
-    local c=$1 healthy=trained/method1/profiles/healthy/region.json
-    case $c in left_* | healthy_per_side) healthy=trained/conditions/healthy_per_side/region/region.json ;; esac
+    local c=$1 healthy=trained/method1/profiles/healthy/region.json label="healthy (trained/method1)"
+    case $c in
+        left_* | healthy_per_side)
+            healthy=trained/conditions/healthy_per_side/region/region.json
+            label="healthy, retrained with a target set per side" ;;
+    esac
     [ -f "$healthy" ] || { echo "page $c: no $healthy yet" >&2; return 0; }
-    local args=(--region "healthy=$healthy" --healthy healthy)
+    local args=(--region "$label=$healthy" --healthy "$label")
     local retrained=trained/conditions/$c/region/region.json
     if [ -f "$retrained" ] && [ "$c" != healthy_per_side ]; then
         args+=(--region "retrained=$retrained" --retrained retrained)
@@ -71,6 +75,7 @@ page() {  # page CONDITION: the regions that exist, over the healthy reference t
     [ -f "$other" ] && [ "$c" != healthy_per_side ] && args+=(--region "healthy controller, not adapted=$other")
     other=trained/adaptive/conditions/$c/region.json
     [ -f "$other" ] && args+=(--region "conditioned (trained/adaptive)=$other")
+    [ "$c" = healthy_per_side ] && args+=(--region "method 1 (symmetric targets)=trained/method1/profiles/healthy/region.json")
     balance conditions "${args[@]}" --title "${TITLES[$c]}" --out "trained/conditions/$c/page" --json \
         > /dev/null
     echo "page trained/conditions/$c/page"

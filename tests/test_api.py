@@ -237,7 +237,7 @@ def test_job_validation(service):
     assert evaluate["allowed"] == "[1, 100000]" and region.json()["detail"][0]["allowed"] == "[10, 100000]"
     unknown = client.post("/api/v1/jobs", json={"kind": "evaluate", "controller": "nope"}, headers=h).json()
     assert unknown["detail"][0]["msg"] == "controller: unknown controller 'nope'"
-    assert unknown["detail"][0]["allowed"] == "one of: baseline, method1, method2, method3"
+    assert unknown["detail"][0]["allowed"] == "one of: adaptive, baseline, method1, method2, method3"
     assert counts(db) == before
 
 

@@ -526,7 +526,7 @@ def command_line() -> CommandLine:
     )
     cd.add_argument("--healthy", required=True, help="label of the healthy reference region")
     cd.add_argument("--retrained", help="label of the controller retrained on the condition (IoU against it)")
-    cd.add_argument("--title", required=True, help="page title, e.g. 'All muscles 30% weaker'")
+    cd.add_argument("--title", required=True, help="page title, e.g. 'All muscles 30%% weaker'")
     cd.add_argument("--out", required=True, help="output directory (condition.json, condition.html)")
     cd.add_argument("--json", action="store_true", help=JSON_HELP)
     cd.set_defaults(fn=cmd_conditions)

@@ -193,14 +193,18 @@ def test_a_service_job_runs_its_trials_on_the_cluster(cluster, local_region, tmp
             subject = client.post("/api/v1/subjects", json={"label": "R-1", "profile": {}}).json()
             job = client.post("/api/v1/jobs", json={"kind": "region", "subject_id": subject["id"], "trials": TRIALS})
             job_id = job.json()["id"]
-            wait_for(client, job_id, lambda j: j["status"] == "running", 60)
-            job_processes = children_of(worker.pid)
-            done = wait_for(client, job_id, lambda j: j["status"] not in ("queued", "running"), 180)
+            job_processes: set[int] = set()  # every child seen while the job runs: it may start after "running"
+
+            def ended(j: dict) -> bool:
+                job_processes.update(children_of(worker.pid))
+                return j["status"] not in ("queued", "running")
+
+            done = wait_for(client, job_id, ended, 180)
             assert done["status"] == "succeeded", done["error"]
             region_id = done["result"]["region_id"]
             csv = client.get(f"/api/v1/regions/{region_id}/trials.csv").text
         drivers = {job["DriverPid"] for job in ray._private.state.jobs()}
-        assert set(job_processes) & drivers, "the job process was a Ray driver of the cluster"
+        assert job_processes & drivers, "the job process was a Ray driver of the cluster"
         assert csv == trials_csv(local_region["trials"])
         assert worker.wait(timeout=30) == 0
     finally:

@@ -120,7 +120,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.kp is not None:
         controller = replace(controller, env_config=replace(controller.env_config, kp=args.kp))
     profile = load_profile(args.profile) if args.profile else None
-    muscles = profile.muscles() if profile is not None and not profile.is_healthy() else None
+    muscles = profile.patient_muscles() if profile is not None else None
     trial = run_trial(controller, np.radians(args.ankle_deg), np.radians(args.ankle_vel), args.seconds, muscles)
     paths = write_trial(trial, Path(args.out))
     summary = {"controller": trial.controller, "reason": trial.reason, "end_time_s": trial.end_time}
@@ -166,13 +166,17 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from engine.trials.evaluate import evaluate
 
     report = progress_printer()
+    profile = load_profile(args.profile) if args.profile else None
     result = evaluate(
         args.controller,
         args.trials,
         args.seed,
         workers=args.workers,
+        muscles=profile.patient_muscles() if profile is not None else None,
         progress=lambda done, total: report(done / total, f"{done}/{total} trials"),
     )
+    if profile is not None:
+        result["profile"] = profile.model_dump()
     if args.out:
         Path(args.out).write_text(json.dumps(result, indent=2))
     _print(result, args.json)
@@ -252,12 +256,12 @@ def cmd_conditions(args: argparse.Namespace) -> int:
     from engine.analyses.conditions import condition_result, read_region, write_condition
 
     regions = {label: read_region(path) for label, path in labelled_regions(args.region).items()}
-    for flag, label in (("--healthy", args.healthy), ("--retrained", args.retrained)):
-        if label is not None and label.replace("_", " ") not in regions:
+    healthy, retrained = (label.replace("_", " ") if label else None for label in (args.healthy, args.retrained))
+    for flag, label in (("--healthy", healthy), ("--retrained", retrained)):
+        if label is not None and label not in regions:
             raise UsageError(f"{flag} {label}: not one of the --region labels ({', '.join(regions)})")
-    retrained = args.retrained.replace("_", " ") if args.retrained else None
     try:
-        result = condition_result(args.title, regions, args.healthy.replace("_", " "), retrained)
+        result = condition_result(args.title, regions, healthy, retrained)
     except ValueError as e:
         raise UsageError(str(e)) from None
     paths = write_condition(Path(args.out), result, regions)
@@ -458,6 +462,9 @@ def command_line() -> CommandLine:
     ev.add_argument("--controller", required=True, help="trained/NAME, 'baseline' or 'lqr' (the classical controller)")
     ev.add_argument("--trials", type=int_range(1, 10**6, "--trials"), default=1000, help="trials, in [1, 1000000]")
     ev.add_argument("--seed", type=int, default=0, help="seed of the initial states")
+    ev.add_argument(
+        "--profile", help="JSON muscle profile of a subject: the trials run on its muscles; healthy by default"
+    )
     ev.add_argument("--workers", type=int_range(1, 64, "--workers"), default=2, help="simulation processes, in [1, 64]")
     ray_option(ev, "trials")
     ev.add_argument("--out", help="also write the JSON here")

@@ -27,7 +27,7 @@ def test_a_condition_page_measures_each_region_against_the_healthy_one(tmp_path)
     for row in (weak, slow):  # lost above and below the zero-velocity line add up to all that is lost
         lost = row["br_lost"]
         assert lost["moving_forward_pct"] + lost["moving_backward_pct"] == pytest.approx(lost["total_pct"], abs=1e-6)
-        assert 0.0 < slow["pbr_iou_with_retrained"] < 1.0
+    assert 0.0 < slow["pbr_iou_with_retrained"] < 1.0
     reach = regions["weak"]["figures"]["br_zero_velocity"]
     assert weak["br_reach"]["forward_cm"] == pytest.approx(100 * reach["x_max_m"])
     paths = write_condition(tmp_path, result, regions)

@@ -69,7 +69,7 @@ def run_evaluate(params: EvaluateJobParams, progress: Progress) -> dict:
     from engine.trials.evaluate import evaluate
 
     progress(0.0, f"evaluating {params.trials} trials")
-    muscles = None if params.profile.is_healthy() else params.profile.muscles()
+    muscles = params.profile.patient_muscles()
 
     def trials_ended(done: int, total: int) -> None:
         progress(0.99 * done / total, f"{done}/{total} trials")

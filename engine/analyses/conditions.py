@@ -88,16 +88,16 @@ def condition_figure(result: dict, regions: dict[str, dict]) -> go.Figure:
     """PBR (left) and BR (right) of every region over the healthy one, with the LIP limits."""
     fig = make_subplots(rows=1, cols=2, subplot_titles=("PBR (initial states)", "BR (trajectories)"), shared_yaxes=True)
     omega = next(iter(regions.values()))["figures"]["omega_per_s"]
-    every = unary_union([p for r in regions.values() for p in (_polygons(r)["pbr"], _polygons(r)["br"])])
+    polygons = {label: _polygons(region) for label, region in regions.items()}
+    every = unary_union([p[name] for p in polygons.values() for name in ("pbr", "br")])
     x_lo, v_lo, x_hi, v_hi = every.bounds if not every.is_empty else (-0.1, -0.5, 0.2, 0.5)
     x_range = (x_lo - 0.02, x_hi + 0.02)
     for col in (1, 2):
         for line in reference_lines(omega, x_range, showlegend=col == 1):
             fig.add_trace(line, 1, col)
-    for k, (label, region) in enumerate(regions.items()):
-        polygons = _polygons(region)
+    for k, label in enumerate(regions):
         for col, name in ((1, "pbr"), (2, "br")):
-            x, y = outline(polygons[name])
+            x, y = outline(polygons[label][name])
             dash = "dot" if label == result["healthy"] else "solid"
             fig.add_trace(
                 go.Scatter(

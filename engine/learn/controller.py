@@ -206,11 +206,7 @@ def profile_adaptation(spec: str | Path, profile: MuscleProfile) -> str:
     if distribution := metadata.get("profile_distribution"):
         return "within its training range" if ProfileDistribution(**distribution).covers(profile) else "extrapolation"
     trained_on = MuscleProfile(**metadata["profile"]) if metadata.get("profile") else MuscleProfile()
-    same = np.array_equal(trained_on.strength_vector(), profile.strength_vector()) and (
-        trained_on.tau_act_scale,
-        trained_on.tau_deact_scale,
-    ) == (profile.tau_act_scale, profile.tau_deact_scale)
-    return "trained on this profile" if same else "not adapted"
+    return "trained on this profile" if trained_on.same_muscles(profile) else "not adapted"
 
 
 def make_env(controller: Controller, n_envs: int, seed: int | None = None, muscles=None) -> BatchedBalanceEnv:

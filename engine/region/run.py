@@ -47,7 +47,7 @@ def compute_region(
     that draw it: a job stores the JSON and the trials)."""
     profile = profile or MuscleProfile()
     omega = upright_omega()
-    muscles = None if profile.is_healthy() else profile.muscles()
+    muscles = profile.patient_muscles()
     start = time.perf_counter()
     report = progress or (lambda fraction, message: None)
     with TrialRunner(controller, workers, envs_per_worker, muscles, rest_exit_s) as runner:

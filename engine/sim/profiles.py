@@ -91,8 +91,19 @@ class MuscleProfile(BaseModel):
     def muscles(self) -> MuscleParameters:
         return MuscleParameters.from_tables().scaled(self.strength_vector(), self.tau_act_scale, self.tau_deact_scale)
 
+    def patient_muscles(self) -> MuscleParameters | None:
+        """The scaled muscles, or None for the healthy profile (the simulators' default muscles)."""
+        return None if self.is_healthy() else self.muscles()
+
+    def same_muscles(self, other: MuscleProfile) -> bool:
+        """Whether both profiles give every muscle the same scales, however each spells them."""
+        return bool(
+            np.array_equal(self.strength_vector(), other.strength_vector())
+            and (self.tau_act_scale, self.tau_deact_scale) == (other.tau_act_scale, other.tau_deact_scale)
+        )
+
     def is_healthy(self) -> bool:
-        return bool(np.all(self.strength_vector() == 1.0) and self.tau_act_scale == 1.0 and self.tau_deact_scale == 1.0)
+        return self.same_muscles(MuscleProfile())
 
     def digest(self) -> str:
         return hashlib.sha256(json.dumps(self.model_dump(), sort_keys=True).encode()).hexdigest()[:16]

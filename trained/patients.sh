@@ -13,6 +13,8 @@
 #   adaptive-regions   trained/adaptive's 1000-trial region on every condition's muscles
 #   healthy-regions    trained/method1's region on the muscles of every patient condition that has none yet
 #   pages              trained/conditions/CONDITION/page: balance conditions over every region there is of it
+#   evaluations        evaluation.json of every retrained condition (on its muscles), trained/adaptive and the
+#                      experiments above: balance evaluate, 1000 trials, seed 0
 # Every training runs 167 iterations (trained/method1's) on one rollout worker of 32 environments, seed 0
 # unless named; WORKERS (default 1) sets the region workers. A training that stops early resumes where it
 # stopped when its job is run again.
@@ -38,6 +40,12 @@ region() {  # region CONTROLLER OUT PROFILE
     balance region --controller "$1" --seed 0 --workers "$WORKERS" --trials 1000 --out "$2" --profile "$3" \
         > "$2/region.log" 2>&1
     echo "region $2"
+}
+
+evaluation() {  # evaluation CONTROLLER PROFILE
+    balance evaluate --controller "$1" --trials 1000 --seed 0 --workers "$WORKERS" --profile "$2" \
+        --out "$1/evaluation.json" --json > /dev/null
+    echo "evaluation $1"
 }
 
 HEALTHY=trained/conditions/healthy_per_side/profile.json
@@ -93,6 +101,11 @@ for job in "$@"; do
         adaptive-regions)
             for c in "${CONDITIONS[@]}"; do
                 region trained/adaptive "trained/adaptive/conditions/$c" "trained/conditions/$c/profile.json"
+            done ;;
+        evaluations)
+            for c in "${CONDITIONS[@]}"; do evaluation "trained/conditions/$c" "trained/conditions/$c/profile.json"; done
+            for dir in trained/adaptive trained/experiments/method1_seed1 trained/experiments/ablation_no_xcom; do
+                evaluation "$dir" "$HEALTHY"
             done ;;
         pages)
             for c in "${CONDITIONS[@]}"; do page "$c"; done ;;

@@ -58,7 +58,7 @@ def ensure_reference(db: Database, settings: Settings) -> str:
         )
         if pending is not None:
             return f"reference region job #{pending.id} pending"
-        choice = RegionSettings(controller=controller.name, strategy="dense", trials=REFERENCE_TRIALS, seed=0)
+        choice = RegionSettings(strategy="dense", trials=REFERENCE_TRIALS, seed=0)  # no subject: DEFAULT_CONTROLLER
         params = region_job_params(session, settings, choice, reference=True)
         job, _ = queue.submit(session, None, params, priority=-1)
         # Set after submit, which would otherwise return an earlier (finished or failed) reference job.

@@ -8,7 +8,9 @@ from pathlib import Path
 from sqlalchemy import and_, or_, select
 from sqlalchemy.orm import Session
 
+from app.core.config import DEFAULT_CONTROLLER, SUBJECT_CONTROLLER
 from app.core.errors import InputError
+from app.jobs.schemas import ControllerChoice
 from app.models import ACTIVE_JOB_STATUSES, Controller, Job
 from engine.provenance import BASELINE, CONTROLLER_FILE, controller_hash
 
@@ -45,6 +47,30 @@ def chosen_controller(
         names = ", ".join(dict.fromkeys(c.name for c in all_controllers(session, clinic_id)))
         raise InputError(field, f"unknown controller {name!r}", f"one of: {names}")
     return row
+
+
+def conditioned_controller(session: Session) -> Controller | None:
+    """The shipped profile-conditioned controller, if this deployment has it (a clinic's own controller of
+    that name never stands in for it)."""
+    return controller_named(session, SUBJECT_CONTROLLER)
+
+
+def subject_default(session: Session) -> str:
+    """The controller a subject's job runs when it names none: the conditioned one, else DEFAULT_CONTROLLER."""
+    return SUBJECT_CONTROLLER if conditioned_controller(session) is not None else DEFAULT_CONTROLLER
+
+
+def job_controller(
+    session: Session, requested: str | None, clinic_id: int | None, for_subject: bool
+) -> tuple[Controller, ControllerChoice]:
+    """The controller a region or evaluate job runs, and how it was chosen: the one
+    requested; else, for a subject, the conditioned controller or (not installed) DEFAULT_CONTROLLER; else
+    DEFAULT_CONTROLLER."""
+    if requested is not None:
+        return chosen_controller(session, requested, clinic_id), "requested"
+    if for_subject and (conditioned := conditioned_controller(session)) is not None:
+        return conditioned, "conditioned"
+    return chosen_controller(session, DEFAULT_CONTROLLER), "fallback" if for_subject else "default"
 
 
 def reserve_name(session: Session, clinic_id: int, name: str, path: Path, field: str = "name") -> Controller:

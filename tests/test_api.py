@@ -24,6 +24,7 @@ from sqlalchemy import delete, func, select
 
 from app.accounts import revoke
 from app.bootstrap import ensure_matched_references
+from app.core.config import DEFAULT_CONTROLLER, SUBJECT_CONTROLLER
 from app.core.lookups import LookupCache
 from app.jobs.results import store_outcome
 from app.main import create_app
@@ -237,7 +238,9 @@ def test_job_validation(service):
     assert evaluate["allowed"] == "[1, 100000]" and region.json()["detail"][0]["allowed"] == "[10, 100000]"
     unknown = client.post("/api/v1/jobs", json={"kind": "evaluate", "controller": "nope"}, headers=h).json()
     assert unknown["detail"][0]["msg"] == "controller: unknown controller 'nope'"
-    assert unknown["detail"][0]["allowed"] == "one of: baseline, method1, method2, method3"
+    shipped = sorted(["baseline", *(path.parent.name for path in (ROOT / "trained").glob("*/controller.pt"))])
+    assert unknown["detail"][0]["allowed"] == f"one of: {', '.join(shipped)}"
+    assert {"baseline", "method1", "method2", "method3"} <= set(shipped)
     assert counts(db) == before
 
 
@@ -261,7 +264,10 @@ def test_job_defaults_come_from_the_engine_configs(service):
         == {"rays": 32, "rounds": 6, "extra_rays": 8}
         == {k: getattr(AdaptiveConfig(), k) for k in ("rays", "rounds", "extra_rays")}
     )
-    assert region["controller"] == "method1" and "controller_path" not in region
+    # A subject's job: the conditioned controller, or method1 where trained/ does not have it.
+    conditioned = (ROOT / "trained" / SUBJECT_CONTROLLER / "controller.pt").is_file()
+    expected = (SUBJECT_CONTROLLER, "conditioned") if conditioned else (DEFAULT_CONTROLLER, "fallback")
+    assert (region["controller"], region["controller_choice"]) == expected and "controller_path" not in region
     schema = client.get("/openapi.json").json()["components"]["schemas"]
     assert schema["AdaptiveParams"]["properties"]["rays"]["description"].startswith("Directions of the first pass")
 

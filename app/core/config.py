@@ -13,6 +13,10 @@ from engine.cluster import ClusterError, RayCluster
 
 DEFAULT_CONTROLLER = "method1"
 """The shipped controller that jobs and pages use unless told otherwise; its healthy region is the reference."""
+SUBJECT_CONTROLLER = "adaptive"
+"""The shipped profile-conditioned controller (trained over a distribution of patient profiles, the profile an
+input): a subject's region and evaluate jobs run it unless they name another; DEFAULT_CONTROLLER where it is
+not installed."""
 
 
 class Settings(BaseSettings):

@@ -9,7 +9,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, computed_field, create_model, field_validator
 
-from app.core.config import DEFAULT_CONTROLLER
+from app.core.config import DEFAULT_CONTROLLER, SUBJECT_CONTROLLER
 from app.schemas import CONTROLLER_NAME_PATTERN, Id, Strict, UtcDatetime, text
 from engine.learn.config import TrainConfig
 from engine.options import SEED_MAX, api_fields
@@ -18,9 +18,9 @@ from engine.sim.profiles import MuscleProfile
 
 # ---- what a client chooses -----------------------------------------------------------------------------------
 
-AdaptiveParams = create_model(
-    "AdaptiveParams", __base__=Strict, **api_fields(AdaptiveConfig, ("rays", "rounds", "extra_rays"))
-)
+ADAPTIVE_JOB_OPTIONS = ("rays", "rounds", "extra_rays")
+"""The AdaptiveConfig fields a region job sets."""
+AdaptiveParams = create_model("AdaptiveParams", __base__=Strict, **api_fields(AdaptiveConfig, ADAPTIVE_JOB_OPTIONS))
 TRAIN_JOB_OPTIONS = (
     "method",
     "iterations",
@@ -33,8 +33,20 @@ TRAIN_JOB_OPTIONS = (
 """The TrainConfig fields a train job sets; its rollout workers are the job's sim_workers."""
 
 
+ControllerChoice = Literal["requested", "conditioned", "fallback", "default"]
+"""How a region or evaluate job's controller was chosen (app.controllers.job_controller): the request named
+it; a subject's job got the conditioned SUBJECT_CONTROLLER; a subject's job got DEFAULT_CONTROLLER, the
+conditioned one not being installed; a job without a subject got DEFAULT_CONTROLLER."""
+
+
 class SimulationSettings(Strict):
-    controller: str = Field(DEFAULT_CONTROLLER, pattern=CONTROLLER_NAME_PATTERN, description="a controller's name")
+    controller: str | None = Field(
+        None,
+        pattern=CONTROLLER_NAME_PATTERN,
+        description=f"a controller's name; by default a subject's job runs the profile-conditioned "
+        f"{SUBJECT_CONTROLLER!r} ({DEFAULT_CONTROLLER!r} where it is not installed), a job without a subject "
+        f"{DEFAULT_CONTROLLER!r}",
+    )
     seed: int = Field(0, ge=0, le=SEED_MAX, description=f"in [0, {SEED_MAX}]")
 
 
@@ -97,6 +109,13 @@ class QueuedJob(Strict):
 class PinnedSimulation(QueuedJob):
     """The controller and muscle profile a region or evaluate job runs with, fixed when it was queued."""
 
+    controller: str = Field(pattern=CONTROLLER_NAME_PATTERN, description="the controller the job runs")
+    controller_choice: ControllerChoice | None = Field(
+        None,
+        description="how it was chosen: requested; conditioned (a subject's default); fallback (a subject's job "
+        f"where {SUBJECT_CONTROLLER!r} is not installed: {DEFAULT_CONTROLLER!r}); default (no subject). "
+        "None: queued before the service chose",
+    )
     controller_path: str
     controller_sha256: str
     controller_id: int | None = Field(None, description="the registered controller (jobs queued since 0003)")
@@ -105,7 +124,8 @@ class PinnedSimulation(QueuedJob):
     profile_version: int | None = None
 
 
-class RegionJobParams(RegionSettings, PinnedSimulation):
+# PinnedSimulation first: its `controller` (resolved, never None) overrides the request's optional one.
+class RegionJobParams(PinnedSimulation, RegionSettings):
     kind: Literal["region"] = "region"
     reference: bool = Field(False, description="the healthy reference region of the controller")
 
@@ -113,7 +133,7 @@ class RegionJobParams(RegionSettings, PinnedSimulation):
         return AdaptiveConfig(**self.adaptive.model_dump()) if self.adaptive is not None else None
 
 
-class EvaluateJobParams(EvaluateSettings, PinnedSimulation):
+class EvaluateJobParams(PinnedSimulation, EvaluateSettings):
     kind: Literal["evaluate"] = "evaluate"
 
 

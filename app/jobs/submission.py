@@ -9,7 +9,7 @@ from pathlib import Path
 
 from sqlalchemy.orm import Session
 
-from app.controllers import chosen_controller, reserve_name
+from app.controllers import job_controller, reserve_name
 from app.core.config import Settings
 from app.core.errors import InputError, QuotaError
 from app.jobs import queue
@@ -81,10 +81,12 @@ def _simulation(
     sim_workers: int | None,
     clinic_id: int | None,
 ) -> dict:
-    """A region or evaluate job's choices, with the controller's file and hash and the subject's current
-    profile (healthy without a subject) pinned."""
-    controller = chosen_controller(session, choice.controller, clinic_id)
+    """A region or evaluate job's choices, with the controller (resolved: app.controllers.job_controller), its
+    file and hash and the subject's current profile (healthy without a subject) pinned."""
+    controller, how = job_controller(session, choice.controller, clinic_id, for_subject=subject is not None)
     fields = choice.model_dump(exclude=REQUEST_ONLY) | {
+        "controller": controller.name,
+        "controller_choice": how,
         "controller_path": controller.path,
         "controller_sha256": controller.sha256,
         "controller_id": controller.id,

@@ -15,6 +15,7 @@ from sqlalchemy.orm import Session, object_session
 from app import margin_grids
 from app.core.errors import NotFoundError
 from app.models import ACTIVE_JOB_STATUSES, Controller, Job, Region
+from app.profile_adaptation import adaptation_fields
 from app.schemas import AreaComparison, ClinicalSummary, RegionComparison, RegionPublic, RegionSummary
 from engine.region.geometry import from_geojson, iou
 from engine.region.margins import RegionMargin, state_margins, trajectory_summary
@@ -311,6 +312,7 @@ def _summary_fields(region: Region) -> dict:
         "created_at": region.created_at,
         "pbr_area": float(pbr.area) if pbr is not None else None,
         "br_area": float(br.area) if br is not None else None,
+        **adaptation_fields(region.provenance),
         "links": {
             "self": f"/api/v1/regions/{region.id}",
             "margins": f"/api/v1/regions/{region.id}/margins",

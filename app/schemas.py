@@ -221,6 +221,18 @@ class RegionSummary(BaseModel):
     created_at: UtcDatetime
     pbr_area: float | None
     br_area: float | None
+    profile_adaptation: str | None = Field(
+        description="how the controller relates to the region's muscle profile: not learned, trained on this "
+        "profile, within its training range, extrapolation, not adapted (null: stored before it was recorded)"
+    )
+    extrapolation: bool = Field(
+        description="the profile lies outside the patient profiles the controller was trained on: the region is "
+        "computed all the same, as an extrapolation of the controller"
+    )
+    adaptation_warning: str | None = Field(
+        description="what a clinician must know about that, in plain words (extrapolation, or a controller not "
+        "adapted to the patient's muscles); null otherwise"
+    )
     links: dict[str, str]
 
 

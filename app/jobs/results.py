@@ -34,6 +34,16 @@ def _controller(session: Session, job: Job, params: RegionJobParams) -> Controll
     return controller
 
 
+def job_provenance(computed: dict, controller: Controller, params: RegionJobParams) -> dict:
+    """The engine's provenance with the service's names for what it used: the controller by name (the engine
+    gives its server path) and how the job chose it, and the subject's profile version."""
+    return computed | {
+        "controller": controller.name,
+        "controller_choice": params.controller_choice,
+        "profile_version": params.profile_version,
+    }
+
+
 def store_region(session: Session, job: Job, params: RegionJobParams, produced: dict) -> dict:
     payload = produced["region"]
     controller = _controller(session, job, params)
@@ -50,7 +60,7 @@ def store_region(session: Session, job: Job, params: RegionJobParams, produced: 
         is_reference=params.reference,
         polygons=payload["polygons"],
         figures=payload["figures"],
-        provenance=payload["provenance"],
+        provenance=job_provenance(payload["provenance"], controller, params),
         trials_csv=produced.get("trials_csv"),
     )
     session.add(region)

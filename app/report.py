@@ -104,6 +104,7 @@ def _provenance(region: Region | None, reference: Region | None) -> list[tuple[s
                 f"{label}: controller",
                 f"{row.controller.name} (sha256 {str(p.get('controller_sha256', row.controller.sha256))[:16]})",
             ),
+            (f"{label}: controller and profile", str(p.get("profile_adaptation", "not recorded"))),
             (f"{label}: model", f"sha256 {str(p.get('model_sha256', 'unknown'))[:16]}"),
             (f"{label}: code version", str(p.get("code_version", "unknown"))),
         ]

@@ -33,8 +33,8 @@ from app.api.deps import (
     SettingsDep,
     caller_of_key,
 )
-from app.controllers import all_controllers
-from app.core.config import DEFAULT_CONTROLLER
+from app.controllers import all_controllers, subject_default
+from app.core.config import DEFAULT_CONTROLLER, SUBJECT_CONTROLLER
 from app.core.errors import InputError, NotFoundError
 from app.db import Database
 from app.jobs import queue
@@ -195,7 +195,8 @@ def _subject_context(session: Session, clinic: Clinic, subject_id: int, margins:
         "query_region_ids": [r.id for r in reversed(regions)] + ([reference.id] if reference else []),
         "jobs": session.scalars(clinic_jobs(clinic.id, ACTIVE_JOB_STATUSES, subject.id)).all(),
         "controllers": list(dict.fromkeys(c.name for c in all_controllers(session, clinic.id))),
-        "default_controller": DEFAULT_CONTROLLER,
+        "default_controller": subject_default(session),  # preselected in the region form
+        "subject_controller": SUBJECT_CONTROLLER,
         "trials": TRIALS_INPUT,
         "states": _state_rows(margins) if margins else [],
     }

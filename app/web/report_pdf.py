@@ -12,6 +12,7 @@ from engine.region.margins import HEEL_M, TOE_M
 
 PLOT_X_RANGE = (-0.25, 0.35)  # m, as the dashboard's plots
 PLOT_W, PLOT_H = 120.0, 78.0  # mm
+WARNING_COLOUR = (170, 70, 0)
 COLOURS = {"region_pbr": (0, 0, 128), "region_br": (0, 0, 128), "reference_pbr": (128, 128, 128)}
 LATIN1 = str.maketrans(
     {
@@ -125,6 +126,8 @@ def _region(pdf: ReportPDF, report: dict) -> None:
         f"Region #{region.id} ({region.controller}, {region.strategy}), computed "
         f"{region.created_at.date().isoformat()}; PBR area {region.pbr_area:.4f} m*m/s."
     )
+    if region.adaptation_warning:
+        _warning(pdf, f"Region #{region.id} ({region.controller}). {region.adaptation_warning}")
     if summary is not None and summary.reference_status == "matched":
         pdf.paragraph(
             f"Compared with healthy reference #{summary.reference_id}, sampled the same way "
@@ -141,6 +144,13 @@ def _region(pdf: ReportPDF, report: dict) -> None:
     pdf.paragraph(f"Reading: {summary.thresholds}.", 8)
     for caveat in summary.caveats:
         pdf.paragraph(f"- {caveat}", 8, "I")
+
+
+def _warning(pdf: ReportPDF, text: str) -> None:
+    """A paragraph the reader must not miss: bold, in the dashboard's warning colour."""
+    pdf.set_text_color(*WARNING_COLOUR)
+    pdf.paragraph(text, 9.5, "B")
+    pdf.set_text_color(0, 0, 0)
 
 
 def _plot(pdf: ReportPDF, report: dict) -> None:

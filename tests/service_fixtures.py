@@ -17,7 +17,7 @@ OMEGA = 3.0
 
 
 def settings_for(tmp_path: Path, **overrides) -> Settings:
-    return Settings(data_dir=tmp_path / "data", trained_dir=ROOT / "trained", **overrides)
+    return Settings(**({"data_dir": tmp_path / "data", "trained_dir": ROOT / "trained"} | overrides))
 
 
 def migrated_database(settings: Settings) -> Database:
@@ -116,3 +116,34 @@ def alive(pid: int) -> bool:
     except OSError:
         return False
     return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+SHIPPED_METHOD1 = ROOT / "trained" / "method1"
+
+
+def conditioned_controller(directory: Path) -> Path:
+    """A profile-conditioned controller (trained over the default ProfileDistribution, the profile an input),
+    made in seconds: method 1's networks widened to observe the profile, as training starts them, and not
+    trained further, so that it balances as method 1 does. Its metadata holds the distribution, so
+    engine.learn.controller.profile_adaptation reads it as the shipped trained/adaptive will be read."""
+    from engine.learn.config import TrainConfig
+    from engine.learn.controller import save_controller
+    from engine.learn.train import Trainer
+
+    trainer = Trainer(directory, TrainConfig(workers=1, envs_per_worker=4, patient_profiles=True), log=lambda *_: None)
+    trainer.load_networks(SHIPPED_METHOD1)
+    save_controller(directory, trainer.env_config(), trainer.ppo, trainer.model, trainer.norm, trainer.mcn)
+    trainer.write_metadata()
+    return directory
+
+
+def shipped_dir(root: Path, conditioned: bool) -> Path:
+    """A trained/ directory of method1 (the repository's, linked) and, if `conditioned`, a conditioned
+    controller under SUBJECT_CONTROLLER's name: a deployment with or without it, whatever trained/ holds."""
+    from app.core.config import SUBJECT_CONTROLLER
+
+    root.mkdir(parents=True, exist_ok=True)
+    (root / "method1").symlink_to(SHIPPED_METHOD1, target_is_directory=True)
+    if conditioned:
+        conditioned_controller(root / SUBJECT_CONTROLLER)
+    return root

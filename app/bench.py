@@ -17,6 +17,8 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import httpx
@@ -159,30 +161,48 @@ def _batch(base: str, key: str, region_id: int, n: int) -> dict:
     return {"states": count, "request_bytes": len(body), "seconds": round(wall, 3), "states_per_s": round(count / wall)}
 
 
+@contextmanager
+def serving(settings: Settings, workers: int = 1, extra_env: dict[str, str] | None = None) -> Iterator[str]:
+    """`balance serve` with `workers` job workers over the settings' data directory, on their port, until the
+    block ends (then stopped with SIGTERM, and killed if it has not exited within 30 s): its base URL."""
+    env = {
+        **os.environ,
+        "BALANCE_DATA_DIR": str(settings.data_dir),
+        "BALANCE_TRAINED_DIR": str(Path(settings.trained_dir).resolve()),
+        **(extra_env or {}),
+    }
+    Path(settings.data_dir).mkdir(parents=True, exist_ok=True)
+    log = (Path(settings.data_dir) / "server.log").open("w")
+    server = subprocess.Popen(
+        [sys.executable, "-m", "app.cli", "serve", "--workers", str(workers), "--port", str(settings.port)],
+        env=env,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
+    base = f"http://127.0.0.1:{settings.port}"
+    try:
+        _wait_healthy(base, server)
+        yield base
+    finally:
+        server.send_signal(signal.SIGTERM)
+        try:
+            server.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(server.pid, signal.SIGKILL)
+        log.close()
+
+
 def bench_api(requests: int = 2000, connections: int = 8, batch_states: int = 100_000, with_job: bool = True) -> dict:
     with tempfile.TemporaryDirectory(prefix="balance-bench-") as tmp:
         data_dir = Path(tmp) / "data"
-        port = _free_port()
-        settings = Settings(data_dir=data_dir, port=port, max_states_per_request=max(batch_states, 100_000))
+        settings = Settings(data_dir=data_dir, port=_free_port(), max_states_per_request=max(batch_states, 100_000))
         key, subject_id, region_id, source = _prepare(settings)
-        env = {
-            **os.environ,
-            "BALANCE_DATA_DIR": str(data_dir),
-            "BALANCE_TRAINED_DIR": str(settings.trained_dir.resolve()),
+        limits = {
             "BALANCE_MAX_STATES_PER_REQUEST": str(settings.max_states_per_request),
             "BALANCE_MAX_BODY_BYTES": str(64 * 1024 * 1024),
         }
-        log = (Path(tmp) / "server.log").open("w")
-        server = subprocess.Popen(
-            [sys.executable, "-m", "app.cli", "serve", "--workers", "1", "--port", str(port)],
-            env=env,
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
-        )
-        base = f"http://127.0.0.1:{port}"
-        try:
-            _wait_healthy(base, server)
+        with serving(settings, 1, limits) as base:
             api = httpx.Client(base_url=base, headers={"X-API-Key": key}, timeout=30)
             job = None
             if with_job:
@@ -197,12 +217,6 @@ def bench_api(requests: int = 2000, connections: int = 8, batch_states: int = 10
             single = _single_state_load(base, key, region_id, requests, connections)
             batch = _batch(base, key, region_id, batch_states)
             job_after = api.get(f"/api/v1/jobs/{job['id']}").json()["status"] if job else None
-        finally:
-            server.send_signal(signal.SIGTERM)
-            try:
-                server.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                os.killpg(server.pid, signal.SIGKILL)
     return {
         "cpus": os.cpu_count(),
         "load_average_1min": round(os.getloadavg()[0], 2),

@@ -1,4 +1,5 @@
-"""`balance`: the engine's commands plus the service's (serve, worker, db, users, keys, bench api)."""
+"""`balance`: the engine's commands plus the service's (serve, worker, db, users, keys, bench api and
+subject-region)."""
 
 from __future__ import annotations
 
@@ -8,8 +9,12 @@ import logging
 import os
 import signal
 import sys
+from pathlib import Path
 
+from app.jobs.schemas import ADAPTIVE_JOB_OPTIONS
 from engine import cli as engine_cli
+from engine.options import add_flags
+from engine.region.config import AdaptiveConfig
 
 
 def _settings(args: argparse.Namespace):
@@ -190,6 +195,27 @@ def cmd_bench_api(args: argparse.Namespace) -> int:
     return 0
 
 
+def _json_object(text: str) -> dict:
+    try:
+        value = json.loads(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"not JSON ({e})") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError("""must be a JSON object, such as '{"strength": 0.7}'""")
+    return value
+
+
+def cmd_bench_subject_region(args: argparse.Namespace) -> int:
+    from app.bench_region import bench_subject_region
+
+    adaptive = {name: getattr(args, name) for name in ADAPTIVE_JOB_OPTIONS}
+    result = bench_subject_region(
+        args.profile, adaptive, args.sim_workers, args.controller, args.repeats, args.trained_dir
+    )
+    print(json.dumps(result, indent=2) if args.json else "\n".join(engine_cli.text_lines(result)))
+    return 0
+
+
 def _service_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--data-dir", help="default ./data (BALANCE_DATA_DIR)")
     p.add_argument("--database-url", help="default sqlite:///DATA_DIR/balance.db (BALANCE_DATABASE_URL)")
@@ -266,6 +292,25 @@ def parser() -> argparse.ArgumentParser:
     ba.add_argument("--no-job", action="store_true", help="do not run a region job during the measurement")
     ba.add_argument("--json", action="store_true")
     ba.set_defaults(fn=cmd_bench_api)
+
+    bsr = cli.bench.add_parser(
+        "subject-region", help="time from a new subject to its adaptive region, through a real service and worker"
+    )
+    bsr.add_argument(
+        "--profile",
+        type=_json_object,
+        default='{"side_strength": {"l": 0.5}}',  # the left side at 50%: argparse parses it like a given one
+        help="the subject's muscle profile, a JSON object",
+    )
+    bsr.add_argument("--controller", help="default: the service's choice for a subject (the conditioned controller)")
+    add_flags(bsr, AdaptiveConfig, only=ADAPTIVE_JOB_OPTIONS)
+    bsr.add_argument(
+        "--sim-workers", type=engine_cli.int_range(1, 16, "--sim-workers"), default=2, help="simulation processes"
+    )
+    bsr.add_argument("--repeats", type=engine_cli.int_range(1, 100, "--repeats"), default=1, help="subjects timed")
+    bsr.add_argument("--trained-dir", type=Path, help="shipped controllers (default ./trained, BALANCE_TRAINED_DIR)")
+    bsr.add_argument("--json", action="store_true")
+    bsr.set_defaults(fn=cmd_bench_subject_region)
     return p
 
 

@@ -17,7 +17,7 @@ OMEGA = 3.0
 
 
 def settings_for(tmp_path: Path, **overrides) -> Settings:
-    return Settings(data_dir=tmp_path / "data", trained_dir=ROOT / "trained", **overrides)
+    return Settings(**({"data_dir": tmp_path / "data", "trained_dir": ROOT / "trained"} | overrides))
 
 
 def migrated_database(settings: Settings) -> Database:
@@ -116,3 +116,18 @@ def alive(pid: int) -> bool:
     except OSError:
         return False
     return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+SHIPPED_METHOD1 = ROOT / "trained" / "method1"
+
+
+def shipped_dir(root: Path, conditioned: bool) -> Path:
+    """A trained/ directory of method1 and, if `conditioned`, the profile-conditioned controller (the
+    repository's, linked): a deployment with or without it."""
+    from app.core.config import SUBJECT_CONTROLLER
+
+    root.mkdir(parents=True, exist_ok=True)
+    (root / "method1").symlink_to(SHIPPED_METHOD1, target_is_directory=True)
+    if conditioned:
+        (root / SUBJECT_CONTROLLER).symlink_to(ROOT / "trained" / SUBJECT_CONTROLLER, target_is_directory=True)
+    return root

@@ -261,7 +261,9 @@ def test_job_defaults_come_from_the_engine_configs(service):
         == {"rays": 32, "rounds": 6, "extra_rays": 8}
         == {k: getattr(AdaptiveConfig(), k) for k in ("rays", "rounds", "extra_rays")}
     )
-    assert region["controller"] == "method1" and "controller_path" not in region
+    # A subject's job runs the shipped conditioned controller (the fallback is in test_subject_controller).
+    assert (region["controller"], region["controller_choice"]) == ("adaptive", "conditioned")
+    assert "controller_path" not in region
     schema = client.get("/openapi.json").json()["components"]["schemas"]
     assert schema["AdaptiveParams"]["properties"]["rays"]["description"].startswith("Directions of the first pass")
 

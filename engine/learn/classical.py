@@ -80,6 +80,11 @@ class LQRController:
     def __post_init__(self) -> None:
         if not self.env_config.symmetric_action:
             raise ValueError("the classical controller drives both legs alike: symmetric_action must be true")
+        if self.env_config.pelvis_joint != "planar":
+            raise ValueError(
+                "the classical controller's pendulum and statics are the planar model's: pelvis_joint must be "
+                f"'planar', got {self.env_config.pelvis_joint!r}"
+            )
         m = load_model("planar")
         ix = model_index(m)
         qpos = standing_qpos(m, *self.env_config.target_posture)

@@ -90,6 +90,8 @@ def action_to_targets(action: np.ndarray, env_config: EnvConfig, ppo_config: PPO
 
 
 def env_config_from_dict(d: dict) -> EnvConfig:
+    """The EnvConfig of asdict(config). Fields added since a file was written take their defaults: a controller
+    saved before pelvis_joint existed is planar."""
     d = dict(d)
     d["initial_state"] = InitialStateDistribution(**d["initial_state"])
     d["reward"] = RewardConfig(**d["reward"])

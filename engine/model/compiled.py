@@ -68,8 +68,14 @@ class ModelIndex:
     sensor_body_vel: np.ndarray  # (7, 3)
     sensor_head: slice
     foot_bodies: tuple[int, int]
+    pelvis_joint: PelvisJoint
     pelvis_height_qpos: int
-    pelvis_tilt_qpos: int | None
+    pelvis_tilt_qpos: int | None  # the planar tilt hinge; None for the free pelvis
+    pelvis_quat_qpos: int | None  # the free pelvis's first quaternion entry (w, x, y, z); None when planar
+    pelvis_translation_qpos: np.ndarray  # (k,) the pelvis translations: planar x, z (k = 2); free x, y, z
+    pelvis_translation_dofs: np.ndarray  # (k,) the same translations' dofs
+    pelvis_translation_axes: np.ndarray  # (k,) the world axis (0 x, 1 y, 2 z) each translates along
+    pelvis_rotation_dofs: np.ndarray  # planar (1,) the tilt; free (3,) the angular velocity in the pelvis frame
 
     @property
     def n_muscles(self) -> int:
@@ -90,6 +96,7 @@ def model_index(m: mujoco.MjModel) -> ModelIndex:
     first, last = m.sensor(f"len/{muscles[0]}").adr[0], m.sensor(f"len/{muscles[-1]}").adr[0]
     vfirst = m.sensor(f"vel/{muscles[0]}").adr[0]
     planar = m.joint(0).type != mujoco.mjtJoint.mjJNT_FREE
+    root = _planar_root(m) if planar else _free_root(m)
     return ModelIndex(
         n_dof=m.nv,
         actuated_dofs=np.array([m.joint(j).dofadr[0] for j in joints]),
@@ -103,9 +110,37 @@ def model_index(m: mujoco.MjModel) -> ModelIndex:
         sensor_body_vel=np.array([np.arange(3) + m.sensor(f"vel/{b}").adr[0] for b in bodies]),
         sensor_head=_sensor_slice(m, "pos/head"),
         foot_bodies=(m.body("foot_r").id, m.body("foot_l").id),
-        pelvis_height_qpos=1 if planar else 2,
-        pelvis_tilt_qpos=2 if planar else None,
+        pelvis_joint="planar" if planar else "free",
+        **root,
     )
+
+
+def _planar_root(m: mujoco.MjModel) -> dict:
+    translations = [m.joint(name) for name in ("pelvis_tx", "pelvis_ty")]
+    tilt = m.joint("pelvis_tilt")
+    return {
+        "pelvis_height_qpos": int(m.joint("pelvis_ty").qposadr[0]),
+        "pelvis_tilt_qpos": int(tilt.qposadr[0]),
+        "pelvis_quat_qpos": None,
+        "pelvis_translation_qpos": np.array([j.qposadr[0] for j in translations]),
+        "pelvis_translation_dofs": np.array([j.dofadr[0] for j in translations]),
+        "pelvis_translation_axes": np.array([int(np.argmax(np.abs(j.axis))) for j in translations]),
+        "pelvis_rotation_dofs": np.array([tilt.dofadr[0]]),
+    }
+
+
+def _free_root(m: mujoco.MjModel) -> dict:
+    free = m.joint(0)  # qpos: position (3), quaternion (4); dofs: linear velocity (world), angular (body frame)
+    qpos, dof = int(free.qposadr[0]), int(free.dofadr[0])
+    return {
+        "pelvis_height_qpos": qpos + 2,
+        "pelvis_tilt_qpos": None,
+        "pelvis_quat_qpos": qpos + 3,
+        "pelvis_translation_qpos": qpos + np.arange(3),
+        "pelvis_translation_dofs": dof + np.arange(3),
+        "pelvis_translation_axes": np.arange(3),
+        "pelvis_rotation_dofs": dof + 3 + np.arange(3),
+    }
 
 
 def tendon_jacobian_scatter(m: mujoco.MjModel) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""N copies of the planar model in one MuJoCo world, so that one `mj_step` advances a whole batch.
+"""N copies of the model (either pelvis variant) in one MuJoCo world, so that one `mj_step` advances a whole batch.
 
 The copies share the floor and nothing else: foot spheres collide with the floor only (contype 1,
 conaffinity 0 against the floor's 0/1), and MuJoCo solves each copy's contacts as its own constraint
@@ -16,19 +16,20 @@ from functools import cache
 import mujoco
 import numpy as np
 
-from engine.model.compiled import model_path
+from engine.model.compiled import PelvisJoint, model_path
 
 
 @cache
-def _compiled_world(n: int) -> mujoco.MjModel:
-    world = mujoco.MjSpec.from_file(str(model_path("planar")))
+def _compiled_world(n: int, pelvis_joint: PelvisJoint) -> mujoco.MjModel:
+    path = str(model_path(pelvis_joint))
+    world = mujoco.MjSpec.from_file(path)
     # Keep the options, defaults and floor; delete in this order (a body takes its sites with it).
     for elements in ("bodies", "sensors", "actuators", "tendons", "keys"):
         source = world.worldbody.bodies if elements == "bodies" else getattr(world, elements)
         for element in list(source):
             world.delete(element)
     for i in range(n):
-        copy_spec = mujoco.MjSpec.from_file(str(model_path("planar")))
+        copy_spec = mujoco.MjSpec.from_file(path)
         copy_spec.delete(copy_spec.geom("floor"))
         copy_spec.delete(copy_spec.key("upright"))
         world.attach(copy_spec, prefix=f"b{i}/", frame=world.worldbody.add_frame())
@@ -38,9 +39,9 @@ def _compiled_world(n: int) -> mujoco.MjModel:
     return m
 
 
-def load_world(n: int) -> mujoco.MjModel:
-    """A fresh MjModel (callers may change it) holding n copies of the planar model."""
-    return copy.copy(_compiled_world(n))
+def load_world(n: int, pelvis_joint: PelvisJoint = "planar") -> mujoco.MjModel:
+    """A fresh MjModel (callers may change it) holding n copies of the model with this pelvis joint."""
+    return copy.copy(_compiled_world(n, pelvis_joint))
 
 
 @dataclass(frozen=True)

@@ -10,8 +10,10 @@ their last read-outs; their copies idle in the world until reset.
 
 Observation (28,): x and z of the COMs of pelvis+torso, femur, tibia and foot (right, then left), relative
 to the mean initial position of the two foot COMs (x) and the ground (z), then their world-frame linear
-velocities. The model is planar, so y carries nothing. Then, when the config asks for them, the filtered
-targets (target_smoothing_s) and the environment's muscle profile (profile_observation).
+velocities. The planar model has no y. The free pelvis (EnvConfig.pelvis_joint) can tip sideways on the
+feet's edges, so its observation goes on with the same COMs' y (relative to the mean initial foot COM y)
+and y velocities (14 more): the paper's CPN observes the COMs in 3D. Then, when the config asks for them,
+the filtered targets (target_smoothing_s) and the environment's muscle profile (profile_observation).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import numpy as np
 
 from engine.model.compiled import ModelIndex, load_model, model_index, tendon_jacobian_scatter
 from engine.model.constants import upright_omega
+from engine.model.pelvis import pelvis_pitch
 from engine.model.world import WorldViews, load_world, mass_matrix_gather, world_views
 from engine.sim.config import EnvConfig, action_dim, observation_dim
 from engine.sim.coordination import Coordinator, ExactCoordinator
@@ -51,10 +54,10 @@ class BatchedBalanceEnv:
         """muscles: every environment's (a patient's; healthy by default). profiles: draw each environment's
         muscles from this distribution at every reset instead (training one controller over patients)."""
         self.config = config or EnvConfig()
-        self.model = load_model("planar")
+        self.model = load_model(self.config.pelvis_joint)
         """One copy's model: its sizes and indices hold for every environment."""
         self.index: ModelIndex = model_index(self.model)
-        self.world = load_world(n_envs)
+        self.world = load_world(n_envs, self.config.pelvis_joint)
         self.data = mujoco.MjData(self.world)
         self.views: WorldViews = world_views(self.model, self.world, self.data)
         """Environment i's rows of the world's MjData (live: they move on after the environment ends)."""
@@ -102,6 +105,10 @@ class BatchedBalanceEnv:
         self.constraint = np.zeros((n, nv))
         self.qpos = np.zeros((n, self.model.nq))
         self.qvel = np.zeros((n, nv))
+        # Stable PD reads positions laid out as the dofs, as the planar qpos is. The free pelvis's quaternion
+        # takes 4 qpos for 3 dofs, so there PD reads a copy with the actuated hinges' angles at their dofs
+        # (kp is zero on the pelvis's dofs, whose entries stay 0).
+        self._pd_positions = self.qpos if self.model.nq == nv else np.zeros((n, nv))
         self.activation = np.zeros((n, nt))
         self.step_activation = np.zeros((n, nt))
         """Mean activation over the physics steps of each environment's last control step."""
@@ -121,6 +128,7 @@ class BatchedBalanceEnv:
         self.control_step = np.zeros(n, dtype=int)
         self.foot_start = np.zeros((n, 2, 3))
         self.origin_x = np.zeros(n)
+        self.origin_y = np.zeros(n)
         self.initial_ankle = np.zeros((n, 2))  # angle, velocity
         self.end_time = np.zeros(n)
         self.sim_time = np.zeros(n)
@@ -175,6 +183,7 @@ class BatchedBalanceEnv:
         self.initial_ankle[ids] = np.stack([angle, velocity], axis=-1)
         self.foot_start[ids] = self._foot_positions(ids)
         self.origin_x[ids] = self.foot_start[ids, :, 0].mean(axis=1)
+        self.origin_y[ids] = self.foot_start[ids, :, 1].mean(axis=1)
         self.activation[ids] = 0.0
         self.step_activation[ids] = 0.0
         self.fresh[ids] = True
@@ -312,7 +321,7 @@ class BatchedBalanceEnv:
             self._mass_gather,
             self.bias,
             self.constraint,
-            self.qpos,
+            self._pd_positions,
             self.qvel,
             self.target,
             self._kp,
@@ -356,6 +365,8 @@ class BatchedBalanceEnv:
         self.constraint[ids] = v.qfrc_constraint[ids]
         self.qpos[ids] = v.qpos[ids]
         self.qvel[ids] = v.qvel[ids]
+        if self._pd_positions is not self.qpos:
+            self._pd_positions[:, self.index.actuated_dofs] = self.qpos[:, self.index.actuated_qpos]
         feet = v.xpos[ids][:, self._foot_rows, 0]
         self.ankle[ids] = 0.5 * (feet[:, 0] + feet[:, 1])
 
@@ -376,7 +387,7 @@ class BatchedBalanceEnv:
         feet = self._foot_positions(ids) - self.foot_start[ids]
         finite = np.isfinite(self.sensors[ids]).all(axis=1) & np.isfinite(self.qvel[ids]).all(axis=1)
         fall = self.qpos[ids, self.index.pelvis_height_qpos] < c.fall_height
-        slide = np.abs(feet[:, :, 0]).max(axis=1) > c.slide_limit
+        slide = np.abs(feet[:, :, :2]).max(axis=(1, 2)) > c.slide_limit  # forward, backward or sideways
         lift = feet[:, :, 2].max(axis=1) > c.lift_limit
         codes = [TERMINATION_REASONS.index(name) for name in ("nonfinite", "fall", "slide", "lift")]
         reason = np.select([~finite, fall, slide, lift], codes, 0)
@@ -400,6 +411,9 @@ class BatchedBalanceEnv:
         pos[:, :, 0] -= self.origin_x[:, None]
         vel = self.sensors[:, ix.sensor_body_vel][:, :, [0, 2]]
         parts = [pos.reshape(self.n_envs, -1), vel.reshape(self.n_envs, -1)]
+        if self.config.pelvis_joint == "free":
+            parts.append(self.sensors[:, ix.sensor_body_pos[:, 1]] - self.origin_y[:, None])
+            parts.append(self.sensors[:, ix.sensor_body_vel[:, 1]])
         if self.config.target_smoothing_s > 0:
             parts.append(self.smoothed[:, : self.action_dim])
         if self.config.profile_observation:
@@ -420,8 +434,10 @@ class BatchedBalanceEnv:
         return self.ankle.copy()
 
     def joint_angles(self) -> np.ndarray:
-        """(N, 7): pelvis tilt, then hip, knee, ankle right and left (rad)."""
-        return np.concatenate([self.qpos[:, [self.index.pelvis_tilt_qpos]], self.qpos[:, self.index.actuated_qpos]], 1)
+        """(N, 7): pelvis tilt (the free pelvis's pitch, engine.model.pelvis), then hip, knee, ankle right and
+        left (rad)."""
+        tilt = pelvis_pitch(self.qpos, self.index)
+        return np.concatenate([tilt[:, None], self.qpos[:, self.index.actuated_qpos]], 1)
 
     def _reward_inputs(self) -> dict[str, np.ndarray]:
         ix = self.index

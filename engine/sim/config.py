@@ -4,17 +4,21 @@ that the command line and the service read them without loading the simulator.""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Annotated
+from typing import Annotated, get_args
 
 import numpy as np
 from annotated_types import Ge, Interval
 
+from engine.model.mjcf import PelvisJoint
 from engine.sim.profiles import PROFILE_FEATURES
 from engine.sim.rewards import RewardConfig
 from engine.sim.rsi import InitialStateDistribution
 
 BODY_OBSERVATION_DIM = 28
-"""Observation size of the body: x, z and their velocities of 7 segment COMs (see the module docstring)."""
+"""Observation size of the body: x, z and their velocities of 7 segment COMs (see the module docstring of
+engine.sim.balance_env)."""
+LATERAL_OBSERVATION_DIM = 14
+"""What the free pelvis adds to the body's observation: y and its velocity of the same 7 COMs."""
 TARGET_ANKLE = np.radians(5.56)
 
 
@@ -23,6 +27,10 @@ class EnvConfig:
     """Everything that defines the task; the defaults are the paper's (the reward's action-rate term apart:
     see RewardConfig)."""
 
+    pelvis_joint: PelvisJoint = "planar"
+    """The pelvis's root joint: planar (slide x, slide z, tilt: the paper's healthy cases) or free (6 DOF, the
+    paper's one-sided cases: the body may also roll, yaw and move sideways; the legs keep their sagittal
+    hinges). The free pelvis observes 14 values more: the body COMs' y and y velocities."""
     control_hz: float = 30.0
     """Policy rate (Hz); the physics rate comes from the model (600 Hz)."""
     episode_seconds: float = 10.0
@@ -51,6 +59,10 @@ class EnvConfig:
     initial_state: InitialStateDistribution = field(default_factory=InitialStateDistribution)
     reward: RewardConfig = field(default_factory=RewardConfig)
 
+    def __post_init__(self) -> None:
+        if self.pelvis_joint not in get_args(PelvisJoint):
+            raise ValueError(f"pelvis_joint must be one of {get_args(PelvisJoint)}, got {self.pelvis_joint!r}")
+
 
 def action_dim(config: EnvConfig) -> int:
     """Target angles per action: hip, knee, ankle once (symmetric) or per side."""
@@ -58,7 +70,8 @@ def action_dim(config: EnvConfig) -> int:
 
 
 def observation_dim(config: EnvConfig) -> int:
-    """The body's 28 values, then the filtered targets of the action's joints when smoothing is on, then the
-    muscle profile when the controller observes it."""
+    """The body's 28 values (and 14 lateral ones with the free pelvis), then the filtered targets of the
+    action's joints when smoothing is on, then the muscle profile when the controller observes it."""
+    lateral = LATERAL_OBSERVATION_DIM if config.pelvis_joint == "free" else 0
     smoothing = action_dim(config) if config.target_smoothing_s > 0 else 0
-    return BODY_OBSERVATION_DIM + smoothing + (PROFILE_FEATURES if config.profile_observation else 0)
+    return BODY_OBSERVATION_DIM + lateral + smoothing + (PROFILE_FEATURES if config.profile_observation else 0)

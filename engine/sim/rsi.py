@@ -1,4 +1,4 @@
-"""Reference state initialisation (the paper's Algorithm 1) for the planar model."""
+"""Reference state initialisation (the paper's Algorithm 1), for the planar and the free pelvis."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import numpy as np
 
 from engine.model.compiled import ModelIndex
 from engine.model.constants import upright_omega
+from engine.model.pelvis import set_pelvis_pitch, set_pelvis_pitch_rate
 
 REFERENCE_ANKLE_RAD = 0.09745
 """Mean initial ankle angle of every training and test distribution (rad, dorsiflexion positive): the
@@ -64,26 +65,25 @@ def initialise_state(
 ) -> int:
     """Algorithm 1 in place on `d`; returns the iterations used.
 
-    Straight legs, both ankles at the sampled angle and velocity, pelvis tilt and its rate opposite (feet
+    Straight legs, both ankles at the sampled angle and velocity, pelvis pitch and its rate opposite (feet
     level, not rotating), pelvis shifted so the feet stay where they stand upright, then gradient descent
-    on the pelvis translation velocities until both foot COMs are at rest.
+    on the pelvis translation velocities until both foot COMs are at rest. The planar pelvis pitches by its
+    tilt hinge, the free one by the quaternion of the same turn (engine.model.pelvis); either way the whole
+    body turns about the ankles as one.
     """
-    if index.pelvis_tilt_qpos is None:
-        raise NotImplementedError("Algorithm 1 is implemented for the planar pelvis")
     mujoco.mj_resetDataKeyframe(m, d, m.key("upright").id)
     mujoco.mj_kinematics(m, d)
     feet = index.foot_bodies
     upright_ankles = np.array([d.xpos[b] for b in feet])
     r_ankle, l_ankle = index.actuated_qpos[2], index.actuated_qpos[5]
     d.qpos[[r_ankle, l_ankle]] = ankle_angle
-    d.qpos[index.pelvis_tilt_qpos] = -ankle_angle
+    set_pelvis_pitch(d.qpos, index, -ankle_angle)
     mujoco.mj_kinematics(m, d)
     shift = (upright_ankles - np.array([d.xpos[b] for b in feet])).mean(axis=0)
-    d.qpos[0] += shift[0]
-    d.qpos[index.pelvis_height_qpos] += shift[2]
+    d.qpos[index.pelvis_translation_qpos] += shift[index.pelvis_translation_axes]
     d.qvel[:] = 0.0
-    d.qvel[[r_ankle, l_ankle]] = ankle_velocity
-    d.qvel[index.pelvis_tilt_qpos] = -ankle_velocity
+    d.qvel[index.actuated_dofs[[2, 5]]] = ankle_velocity
+    set_pelvis_pitch_rate(d.qvel, index, -ankle_velocity)
     mujoco.mj_kinematics(m, d)
     mujoco.mj_comPos(m, d)
     jac = np.zeros((3, m.nv))
@@ -91,7 +91,7 @@ def initialise_state(
     for b in feet:
         mujoco.mj_jacBodyCom(m, d, jac, None, b)
         jacobians.append(jac.copy())
-    translation = [0, index.pelvis_height_qpos]
+    translation = index.pelvis_translation_dofs
     for iteration in range(1, max_iter + 1):
         error = 0.0
         delta = np.zeros(m.nv)

@@ -22,17 +22,18 @@ import mujoco
 import numpy as np
 
 from engine.model.compiled import model_index
+from engine.model.pelvis import set_pelvis_pitch
 
 
 def standing_qpos(m: mujoco.MjModel, hip: float, knee: float, ankle: float) -> np.ndarray:
-    """qpos (nq,) of the planar model standing with both legs at hip, knee, ankle (rad), feet flat and their
-    contact spheres touching the ground: the pelvis tilts by -(hip + knee + ankle) (every joint turns about
-    the same axis) and moves down onto the floor."""
+    """qpos (nq,) of the model (either pelvis) standing with both legs at hip, knee, ankle (rad), feet flat and
+    their contact spheres touching the ground: the pelvis tilts by -(hip + knee + ankle) (every joint turns
+    about the same axis) and moves down onto the floor."""
     ix = model_index(m)
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, m.key("upright").id)
     d.qpos[ix.actuated_qpos] = np.tile([hip, knee, ankle], 2)
-    d.qpos[ix.pelvis_tilt_qpos] = -(hip + knee + ankle)
+    set_pelvis_pitch(d.qpos, ix, -(hip + knee + ankle))
     mujoco.mj_kinematics(m, d)
     contacts = contact_geoms(m)
     lowest = min(d.geom_xpos[g, 2] - m.geom_size[g, 0] for g in contacts)

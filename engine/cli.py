@@ -18,7 +18,7 @@ from engine.options import add_flags, float_range, from_flags, int_range
 from engine.sim.config import EnvConfig
 from engine.sim.rewards import RewardConfig
 
-TRAIN_TASK_FLAGS = ("kp", "kv", "symmetric_action", "target_smoothing_s")
+TRAIN_TASK_FLAGS = ("pelvis_joint", "kp", "kv", "symmetric_action", "target_smoothing_s")
 """The EnvConfig fields `balance train` takes as flags (with every RewardConfig field)."""
 
 
@@ -166,13 +166,17 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from engine.trials.evaluate import evaluate
 
     report = progress_printer()
+    profile = load_profile(args.profile) if args.profile else None
     result = evaluate(
         args.controller,
         args.trials,
         args.seed,
         workers=args.workers,
+        muscles=profile.muscles() if profile is not None and not profile.is_healthy() else None,
         progress=lambda done, total: report(done / total, f"{done}/{total} trials"),
     )
+    if profile is not None:
+        result["profile"] = profile.model_dump()
     if args.out:
         Path(args.out).write_text(json.dumps(result, indent=2))
     _print(result, args.json)
@@ -458,6 +462,9 @@ def command_line() -> CommandLine:
     ev.add_argument("--controller", required=True, help="trained/NAME, 'baseline' or 'lqr' (the classical controller)")
     ev.add_argument("--trials", type=int_range(1, 10**6, "--trials"), default=1000, help="trials, in [1, 1000000]")
     ev.add_argument("--seed", type=int, default=0, help="seed of the initial states")
+    ev.add_argument(
+        "--profile", help="JSON muscle profile of a subject: the trials run on its muscles; healthy by default"
+    )
     ev.add_argument("--workers", type=int_range(1, 64, "--workers"), default=2, help="simulation processes, in [1, 64]")
     ray_option(ev, "trials")
     ev.add_argument("--out", help="also write the JSON here")

@@ -1,6 +1,7 @@
 """A config dataclass's fields as command-line flags and as API fields, so that each default, range and
 description is written once, in the dataclass: the field's default, its `Annotated[..., Interval(...)]`
-range and the docstring under it (as CleanRL derives its command line from its `Args` dataclass).
+range or its `Literal[...]` choices, and the docstring under it (as CleanRL derives its command line from
+its `Args` dataclass).
 """
 
 from __future__ import annotations
@@ -30,13 +31,15 @@ class Option:
     """One field of a config dataclass."""
 
     name: str
-    type: type  # int or float
+    type: type  # int, float, bool, or str (with choices)
     default: Any
     doc: str
     nullable: bool = False
     ge: float | None = None
     gt: float | None = None
     le: float | None = None
+    choices: tuple[str, ...] = ()
+    """The values of a `Literal[...]` field of strings."""
 
     @property
     def flag(self) -> str:
@@ -44,7 +47,7 @@ class Option:
 
     @property
     def allowed(self) -> str:
-        """The range as text: "[1, 1000000]", "(0, inf)"; "" when there is none."""
+        """The range as text: "[1, 1000000]", "(0, inf)"; "" when there is none (choices are not a range)."""
         if self.ge is None and self.gt is None and self.le is None:
             return ""
         lo = f"[{self.ge}" if self.ge is not None else (f"({self.gt}" if self.gt is not None else "(-inf")
@@ -62,8 +65,8 @@ class Option:
 
 @cache
 def options(config: type, only: tuple[str, ...] | None = None) -> dict[str, Option]:
-    """The fields of a frozen dataclass whose fields are numbers (int or float, optionally None) or bools, in
-    order; with `only`, just those fields (the others may be of any type)."""
+    """The fields of a frozen dataclass whose fields are numbers (int or float, optionally None), bools or
+    string choices (Literal), in order; with `only`, just those fields (the others may be of any type)."""
     hints = typing.get_type_hints(config, include_extras=True)
     docs = field_docstrings(config)
     out = {}
@@ -81,10 +84,23 @@ def options(config: type, only: tuple[str, ...] | None = None) -> dict[str, Opti
         nullable = isinstance(hint, types.UnionType) and type(None) in typing.get_args(hint)
         if nullable:
             (hint,) = (a for a in typing.get_args(hint) if a is not type(None))
-        if hint not in (int, float, bool) or f.default is MISSING:
-            raise TypeError(f"{config.__name__}.{f.name}: an option is an int, float or bool field with a default")
-        out[f.name] = Option(f.name, hint, f.default, docs.get(f.name, ""), nullable, **bounds)
+        choices = _string_choices(hint)
+        if not (choices or hint in (int, float, bool)) or f.default is MISSING:
+            raise TypeError(
+                f"{config.__name__}.{f.name}: an option is an int, float, bool or Literal-of-strings field with a "
+                "default"
+            )
+        kind = str if choices else hint
+        out[f.name] = Option(f.name, kind, f.default, docs.get(f.name, ""), nullable, choices=choices, **bounds)
     return out
+
+
+def _string_choices(hint: Any) -> tuple[str, ...]:
+    """The values of a Literal of strings; () for any other type."""
+    if typing.get_origin(hint) is not typing.Literal:
+        return ()
+    values = typing.get_args(hint)
+    return values if all(isinstance(v, str) for v in values) else ()
 
 
 def field_docstrings(config: type) -> dict[str, str]:
@@ -103,11 +119,13 @@ def field_docstrings(config: type) -> dict[str, str]:
     return docs
 
 
-def parse_number(option: Option, name: str | None = None) -> Callable[[str], float | int | None]:
+def parse_number(option: Option, name: str | None = None) -> Callable[[str], float | int | str | None]:
     """An argparse type: the text as the option's type, or an error that names the flag and its range."""
     name = name or option.flag
     if option.type is bool:
         return lambda text: _parse_bool(text, name)
+    if option.choices:
+        return lambda text: _parse_choice(text, name, option.choices)
     kind = "an integer" if option.type is int else "a finite number"
     expected = f"{kind} in {option.allowed}" if option.allowed else kind
 
@@ -132,6 +150,12 @@ def _parse_bool(text: str, name: str) -> bool:
     return words[text.lower()]
 
 
+def _parse_choice(text: str, name: str, choices: tuple[str, ...]) -> str:
+    if text not in choices:
+        raise argparse.ArgumentTypeError(f"{name} must be {' or '.join(choices)}, got {text}")
+    return text
+
+
 def int_range(lo: int, hi: int, name: str) -> Callable[[str], int]:
     """An argparse type for an integer in [lo, hi]."""
     return parse_number(Option(name, int, None, "", ge=lo, le=hi))
@@ -151,14 +175,17 @@ def add_flags(
     for option in options(config, None if only is None else tuple(only)).values():
         must = option.name in required
         shown = "required" if must else f"default {option.default}"
-        shown = f"In {option.allowed}; {shown}." if option.allowed else f"{shown.capitalize()}."
+        if option.choices:
+            shown = f"One of {', '.join(option.choices)}; {shown}."
+        else:
+            shown = f"In {option.allowed}; {shown}." if option.allowed else f"{shown.capitalize()}."
         parser.add_argument(
             option.flag,
             dest=option.name,
             type=parse_number(option),
             required=must,
             default=None if must else option.default,
-            metavar=option.type.__name__.upper(),
+            metavar="{" + ",".join(option.choices) + "}" if option.choices else option.type.__name__.upper(),
             help=f"{option.doc} {shown}".replace("%", "%%"),
         )
 
@@ -175,7 +202,8 @@ def api_fields(config: type, names: Iterable[str]) -> dict[str, Any]:
     out = {}
     for name in names:
         option = options(config)[name]
-        annotation = option.type | None if option.nullable else option.type
+        annotation = typing.Literal[option.choices] if option.choices else option.type
+        annotation = annotation | None if option.nullable else annotation
         bounds = {key: getattr(option, key) for key in ("ge", "gt", "le") if getattr(option, key) is not None}
         if option.type is float:
             bounds["allow_inf_nan"] = False

@@ -1,6 +1,10 @@
-"""The free-pelvis variant (EnvConfig.pelvis_joint = "free"): Algorithm 1 on a quaternion root and the baseline
-controller in and out of the sagittal plane. The planar task stays bit for bit what it was."""
+"""The free-pelvis variant (EnvConfig.pelvis_joint = "free"): Algorithm 1 on a quaternion root, the baseline
+controller in and out of the sagittal plane, and a free controller trained and evaluated from the command line.
+The planar task stays bit for bit what it was."""
 
+import json
+import subprocess
+import sys
 from pathlib import Path
 
 import mujoco
@@ -8,11 +12,14 @@ import numpy as np
 import pytest
 import torch
 
+from engine.cli import parser
 from engine.learn.classical import LQRController
 from engine.learn.controller import BaselineController, load_controller
+from engine.learn.train import Trainer
 from engine.model.compiled import load_model, model_index
 from engine.model.pelvis import pelvis_pitch, set_pelvis_pitch
 from engine.model.world import load_world, world_views
+from engine.provenance import model_hash
 from engine.sim.balance_env import BatchedBalanceEnv, EnvConfig
 from engine.sim.config import BODY_OBSERVATION_DIM
 from engine.sim.coordination import ExactCoordinator
@@ -134,6 +141,33 @@ def test_the_baseline_on_the_free_pelvis_stays_in_the_sagittal_plane_and_moves_a
     assert position < 5e-4 and velocity < 5e-3
 
 
+def test_a_free_controller_trains_and_evaluates_from_the_command_line_on_a_one_sided_patient(tmp_path):
+    profile = tmp_path / "left0.json"
+    profile.write_text(json.dumps({"side_strength": {"l": 0.0}}))
+    out = tmp_path / "free"
+    tiny = ("--iterations", "1", "--workers", "1", "--envs-per-worker", "32", "--mcn-pretrain-transitions", "64")
+    tiny += ("--mcn-pretrain-steps", "5", "--mcn-steps-per-iteration", "2")
+    task = ("--pelvis-joint", "free", "--symmetric-action", "false", "--profile", str(profile))
+    trained = _balance("train", "--method", "1", *tiny, *task, "--out", str(out), "--json")
+    assert trained.returncode == 0, trained.stderr
+    controller = load_controller(out)
+    assert controller.env_config.pelvis_joint == "free" and not controller.env_config.symmetric_action
+    assert json.loads((out / "metadata.json").read_text())["env_config"]["pelvis_joint"] == "free"
+    assert Trainer.resume(out, log=lambda *_: None).base_env_config.pelvis_joint == "free"
+
+    evaluated = _balance(
+        "evaluate", "--controller", str(out), "--trials", "4", "--workers", "1", "--profile", str(profile), "--json"
+    )
+    assert evaluated.returncode == 0, evaluated.stderr
+    result = json.loads(evaluated.stdout)
+    assert result["trials"] == 4 and result["profile"]["side_strength"] == {"l": 0.0}
+    assert result["model_sha256"] == model_hash("free") != model_hash("planar")
+
+
+def _balance(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "engine.cli", *args], capture_output=True, text=True, cwd=ROOT)
+
+
 def test_controllers_saved_before_the_free_variant_load_as_planar():
     shipped = ROOT / "trained" / "method1"
     saved = torch.load(shipped / "controller.pt", weights_only=True)
@@ -141,7 +175,12 @@ def test_controllers_saved_before_the_free_variant_load_as_planar():
     assert load_controller(shipped).env_config.pelvis_joint == "planar"
 
 
-def test_the_pelvis_joint_is_checked_and_the_classical_controller_refuses_the_free_model():
+def test_the_pelvis_joint_is_checked_and_the_classical_controller_refuses_the_free_model(capsys):
+    train = ["train", "--method", "1", "--out", "unused", "--pelvis-joint"]
+    assert parser().parse_args([*train, "free"]).pelvis_joint == "free"
+    with pytest.raises(SystemExit):
+        parser().parse_args([*train, "ball"])
+    assert "--pelvis-joint must be planar or free, got ball" in capsys.readouterr().err
     with pytest.raises(ValueError, match="pelvis_joint must be one of"):
         EnvConfig(pelvis_joint="ball")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="pelvis_joint must be 'planar'"):

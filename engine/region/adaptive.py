@@ -9,7 +9,7 @@ angle order: this assumes it is star-shaped about the upright state.
 
 Initial COM states are reached through Algorithm 1: COM x is a monotonic function of the ankle angle and
 COM velocity is linear in the ankle velocity, so a state (x, v) maps to one (angle, velocity) pair,
-looked up from a table built once per model.
+looked up from a table built once per model (the controller's pelvis variant).
 """
 
 from __future__ import annotations
@@ -20,8 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 from shapely.geometry import Polygon
 
+from engine.model.compiled import PelvisJoint
 from engine.region.config import AdaptiveConfig
-from engine.sim.balance_env import BatchedBalanceEnv
+from engine.sim.balance_env import BatchedBalanceEnv, EnvConfig
 from engine.trials.episodes import TrialBatch, TrialRunner
 
 
@@ -34,9 +35,9 @@ class StateMap:
     velocity_gain: np.ndarray  # (K,) COM velocity (m/s) per unit ankle velocity (rad/s)
 
     @classmethod
-    def build(cls, lo: float = -0.35, hi: float = 0.55, n: int = 91) -> StateMap:
+    def build(cls, lo: float = -0.35, hi: float = 0.55, n: int = 91, pelvis_joint: PelvisJoint = "planar") -> StateMap:
         angle = np.linspace(lo, hi, n)
-        env = BatchedBalanceEnv(n)
+        env = BatchedBalanceEnv(n, EnvConfig(pelvis_joint=pelvis_joint))
         env.reset(initial_ankle=np.column_stack([angle, np.ones(n)]))
         com = env.com_state()
         if np.any(np.diff(com[:, 0]) <= 0):
@@ -78,7 +79,7 @@ def adaptive_region(
 ) -> AdaptiveResult:
     """progress(fraction, message) after each finished batch (one bisection round of all rays)."""
     c = config or AdaptiveConfig()
-    smap = state_map or StateMap.build()
+    smap = state_map or StateMap.build(pelvis_joint=runner.controller.env_config.pelvis_joint)
     first = runner.run(np.array([[c.centre_angle, 0.0]]))
     batches: list[TrialBatch] = [first]
     # Rounds: the centre's trial, then `rounds` batches for the rays and as many again for any extra rays.

@@ -51,6 +51,7 @@ def compute_region(
     start = time.perf_counter()
     report = progress or (lambda fraction, message: None)
     with TrialRunner(controller, workers, envs_per_worker, muscles, rest_exit_s) as runner:
+        pelvis_joint = runner.controller.env_config.pelvis_joint
         rest_exit = runner.rest_exit
         if strategy == "dense":
             initial = sample_initial_states(trials, seed)
@@ -116,7 +117,7 @@ def compute_region(
         "provenance": {
             "controller": str(controller),
             "controller_sha256": controller_hash(controller),
-            "model_sha256": model_hash(),
+            "model_sha256": model_hash(pelvis_joint),
             "profile": profile.model_dump(),
             "profile_adaptation": profile_adaptation(controller, profile),
             "seed": seed,

@@ -442,6 +442,13 @@ class TrialRunner:
             self._open.close()
             self._open = None
 
+    @property
+    def controller(self) -> Controller:
+        """The controller the trials run (loaded on first use outside `with`): its env_config is their task."""
+        if self._local is None:
+            self._local = load_controller(self.spec)
+        return self._local
+
     def run(
         self,
         initial_ankle: np.ndarray,
@@ -476,7 +483,7 @@ class TrialRunner:
         backend = self._open
         if backend is None:  # used outside `with`: one worker, this process
             backend = InProcess()
-            backend.open(self.spec, self._local or load_controller(self.spec), self.muscles)
+            backend.open(self.spec, self.controller, self.muscles)
         K = len(initial_ankle)
         chunks = plan_chunks(
             initial_ankle, backend.width, self.n_envs, keep_trajectories, seed, rest_exit, full_history

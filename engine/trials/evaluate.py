@@ -8,7 +8,7 @@ from collections.abc import Callable
 import numpy as np
 
 from engine.model.compiled import MUSCLE_NAMES, SIDED_MUSCLE_NAMES, SIDES, named
-from engine.provenance import controller_hash
+from engine.provenance import controller_hash, model_hash
 from engine.sim.balance_env import TERMINATION_REASONS
 from engine.sim.muscles import MuscleParameters
 from engine.sim.rsi import REFERENCE_ANKLE_RAD, InitialStateDistribution, method_distribution
@@ -142,6 +142,7 @@ def evaluate(
     return {
         "controller": str(spec),
         "controller_sha256": controller_hash(spec),
+        "model_sha256": model_hash(runner.controller.env_config.pelvis_joint),
         "seed": seed,
         "distribution": f"method-2 test: ankle N({REFERENCE_ANKLE_RAD}, 0.1) rad, velocity N(-omega * angle, 0.1)"
         " rad/s",

@@ -18,7 +18,7 @@ from engine.options import add_flags, float_range, from_flags, int_range
 from engine.sim.config import EnvConfig
 from engine.sim.rewards import RewardConfig
 
-TRAIN_TASK_FLAGS = ("kp", "kv", "symmetric_action", "target_smoothing_s")
+TRAIN_TASK_FLAGS = ("pelvis_joint", "kp", "kv", "symmetric_action", "target_smoothing_s")
 """The EnvConfig fields `balance train` takes as flags (with every RewardConfig field)."""
 
 

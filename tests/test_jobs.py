@@ -39,8 +39,11 @@ SMALL_ADAPTIVE = {"rays": 8, "rounds": 4, "extra_rays": 0}
 class Workers:
     """Worker processes started by this test (and only those are stopped)."""
 
-    def __init__(self, data_dir: Path):
+    def __init__(self, data_dir: Path, lease_s: float = LEASE_S):
+        """`lease_s`: short by default, so that the tests of reaping wait little; a test that does not reap
+        gives a long one, so that a worker stalled by a busy machine does not lose a live job."""
         self.data_dir = data_dir
+        self.env = {**os.environ, **WORKER_ENV, "BALANCE_LEASE_SECONDS": str(lease_s)}
         self.processes: list[subprocess.Popen] = []
 
     def start(self) -> subprocess.Popen:
@@ -48,7 +51,7 @@ class Workers:
         process = subprocess.Popen(
             [sys.executable, "-m", "app.cli", "worker", "--data-dir", str(self.data_dir)],
             cwd=ROOT,
-            env={**os.environ, **WORKER_ENV},
+            env=self.env,
             stdout=log,
             stderr=subprocess.STDOUT,
         )

@@ -145,7 +145,7 @@ def test_regions_say_whether_the_controller_extrapolates_beyond_its_training_pro
         ).json()["id"]
         for name, body in bodies.items()
     }
-    workers = Workers(settings.data_dir)
+    workers = Workers(settings.data_dir, lease_s=60.0)
     for _ in range(2):  # the three jobs, and the matched references they queue, two at a time
         workers.start()
     try:

@@ -7,14 +7,20 @@
 #   CONDITION          method 1 retrained on trained/conditions/CONDITION/profile.json (weak30,
 #                      slow_activation: 3 targets; left_weak30, left_paralysed, healthy_per_side: 6, one set a
 #                      side), then its 1000-trial region on those muscles into trained/conditions/CONDITION/region
+#   free-CONDITION     the same on the 6-DOF free pelvis (gait2d_free, 6 targets) for left_weak30, left_paralysed
+#                      and healthy_per_side, into trained/conditions/CONDITION/free_pelvis (region/ inside)
 #   seed1              method 1 again with seed 1 (the seed floor), and its healthy region
 #   no_xcom, no_upright
 #                      method 1 without the XcoM or the upright reward term (the paper's ablations), and region
 #   adaptive-regions   trained/adaptive's 1000-trial region on every condition's muscles
 #   healthy-regions    trained/method1's region on the muscles of every patient condition that has none yet
 #   pages              trained/conditions/CONDITION/page: balance conditions over every region there is of it
-#   evaluations        evaluation.json of every retrained condition (on its muscles), trained/adaptive and the
-#                      experiments above: balance evaluate, 1000 trials, seed 0
+#   free-pages         trained/conditions/CONDITION/free_pelvis/page: the free-pelvis retrained region over the
+#                      free-pelvis healthy one, with the planar retrained one beside
+#   evaluations        evaluation.json of every retrained condition (on its muscles, free pelvis included),
+#                      trained/adaptive and the experiments above: balance evaluate, 1000 trials, seed 0
+#   ablation-page      trained/experiments/ablations: the two ablations' regions over the full reward's
+#   classical          trained/lqr/page: the classical controller's region over method 1's healthy one
 # Every training runs 167 iterations (trained/method1's) on one rollout worker of 32 environments, seed 0
 # unless named; WORKERS (default 1) sets the region workers. A training that stops early resumes where it
 # stopped when its job is run again.
@@ -58,6 +64,12 @@ condition() {
     region "$dir" "$dir/region" "$dir/profile.json"
 }
 
+free_condition() {  # the paper's asymmetric conditions as it ran them: free pelvis, a target set per side
+    local dir=trained/conditions/$1
+    train "$dir/free_pelvis" --seed 0 --profile "$dir/profile.json" --symmetric-action false --pelvis-joint free
+    region "$dir/free_pelvis" "$dir/free_pelvis/region" "$dir/profile.json"
+}
+
 declare -A TITLES=(
     [weak30]="All muscles 30% weaker"
     [slow_activation]="Activation and deactivation 50% slower"
@@ -89,6 +101,20 @@ page() {  # page CONDITION: the regions that exist, over the healthy reference t
     echo "page trained/conditions/$c/page"
 }
 
+free_page() {  # free_page CONDITION (left_weak30 or left_paralysed)
+    local c=$1 healthy=trained/conditions/healthy_per_side/free_pelvis/region/region.json
+    local label="healthy, free pelvis" dir=trained/conditions/$1
+    for needed in "$healthy" "$dir/free_pelvis/region/region.json"; do
+        [ -f "$needed" ] || { echo "free page $c: no $needed yet" >&2; return 0; }
+    done
+    balance conditions --region "$label=$healthy" --healthy "$label" \
+        --region "retrained, free pelvis=$dir/free_pelvis/region/region.json" --retrained "retrained, free pelvis" \
+        --region "retrained, planar pelvis=$dir/region/region.json" \
+        --region "healthy, planar pelvis=trained/conditions/healthy_per_side/region/region.json" \
+        --title "${TITLES[$c]}, free pelvis" --out "$dir/free_pelvis/page" --json > /dev/null
+    echo "page $dir/free_pelvis/page"
+}
+
 for job in "$@"; do
     case $job in
         seed1)
@@ -104,9 +130,27 @@ for job in "$@"; do
             done ;;
         evaluations)
             for c in "${CONDITIONS[@]}"; do evaluation "trained/conditions/$c" "trained/conditions/$c/profile.json"; done
-            for dir in trained/adaptive trained/experiments/method1_seed1 trained/experiments/ablation_no_xcom; do
+            for c in left_weak30 left_paralysed healthy_per_side; do
+                dir=trained/conditions/$c/free_pelvis
+                [ -f "$dir/controller.pt" ] && evaluation "$dir" "trained/conditions/$c/profile.json"
+            done
+            for dir in trained/adaptive trained/experiments/{method1_seed1,ablation_no_xcom,ablation_no_upright}; do
                 evaluation "$dir" "$HEALTHY"
             done ;;
+        ablation-page)
+            balance conditions --region "full reward=trained/method1/profiles/healthy/region.json" \
+                --region "no upright term=trained/experiments/ablation_no_upright/region/region.json" \
+                --region "no XcoM term=trained/experiments/ablation_no_xcom/region/region.json" \
+                --healthy "full reward" --title "Method 1 without a reward term (the paper's ablations)" \
+                --out trained/experiments/ablations --json > /dev/null
+            echo "page trained/experiments/ablations" ;;
+        classical)
+            balance conditions --region "method 1=trained/method1/profiles/healthy/region.json" \
+                --region "classical LQR (no learning)=trained/lqr/region/region.json" --healthy "method 1" \
+                --title "Healthy: the classical controller beside method 1" --out trained/lqr/page --json > /dev/null
+            echo "page trained/lqr/page" ;;
+        free-pages)
+            for c in left_weak30 left_paralysed; do free_page "$c"; done ;;
         pages)
             for c in "${CONDITIONS[@]}"; do page "$c"; done ;;
         healthy-regions)
@@ -114,6 +158,8 @@ for job in "$@"; do
                 out=trained/method1/profiles/$c
                 [ -f "$out/region.json" ] || region trained/method1 "$out" "trained/conditions/$c/profile.json"
             done ;;
+        free-left_weak30 | free-left_paralysed | free-healthy_per_side)
+            free_condition "${job#free-}" ;;
         *)
             [ -f "trained/conditions/$job/profile.json" ] || { echo "unknown job $job" >&2; exit 2; }
             condition "$job" ;;

@@ -11,6 +11,7 @@ import mujoco
 import numpy as np
 import pytest
 import torch
+from test_world import step_together_and_apart
 
 from engine.cli import parser
 from engine.learn.classical import LQRController
@@ -198,13 +199,7 @@ def test_free_copies_in_one_world_move_as_separate_simulations(rng):
         set_pelvis_pitch(d.qpos, index, 0.03 * (2 * i - 1))
         d.qvel[:] = rng.normal(0.0, 0.3, single.nv)
         views.qpos[i], views.qvel[i] = d.qpos, d.qvel
-    for _ in range(100):
-        tension = rng.uniform(0.0, 400.0, (2, single.nu))
-        views.ctrl[:] = tension
-        mujoco.mj_step(world, data)
-        for d, t in zip(alone, tension, strict=True):
-            d.ctrl[:] = t
-            mujoco.mj_step(single, d)
+    step_together_and_apart(single, world, data, views, alone, rng, 100)
     for i, d in enumerate(alone):
         assert views.qpos[i] == pytest.approx(d.qpos, abs=1e-10)
         assert views.qvel[i] == pytest.approx(d.qvel, abs=1e-8)

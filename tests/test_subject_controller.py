@@ -4,6 +4,10 @@ worker process."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
 import pytest
 from fastapi.testclient import TestClient
 from markupsafe import escape
@@ -19,7 +23,7 @@ from service_fixtures import (
 )
 from test_jobs import Workers, wait_for
 
-from app.core.config import DEFAULT_CONTROLLER, SUBJECT_CONTROLLER
+from app.core.config import DEFAULT_CONTROLLER, SUBJECT_CONTROLLER, Settings
 from app.main import create_app
 from engine.provenance import controller_hash
 
@@ -35,19 +39,27 @@ def finished(job: dict) -> bool:
     return job["status"] not in ("queued", "running")
 
 
+@contextmanager
+def clinic_service(tmp_path: Path, conditioned: bool, clinic: str) -> Iterator[tuple[TestClient, Settings]]:
+    """The API with a dashboard session of a new clinic, over a deployment with or without the conditioned
+    controller, and its settings."""
+    settings = settings_for(tmp_path, trained_dir=shipped_dir(tmp_path / "trained", conditioned=conditioned))
+    db = migrated_database(settings)
+    key = new_key(db, clinic, f"{clinic.lower().replace(' ', '.')}@example.org")
+    try:
+        with TestClient(create_app(settings)) as client:
+            login(client, key)
+            client.headers["X-API-Key"] = key
+            yield client, settings
+    finally:
+        db.dispose()
+
+
 @pytest.fixture(scope="module")
 def with_conditioned(tmp_path_factory):
-    """The API, a dashboard session and the trained/ directory of a deployment that has the conditioned
-    controller."""
-    tmp_path = tmp_path_factory.mktemp("conditioned")
-    settings = settings_for(tmp_path, trained_dir=shipped_dir(tmp_path / "trained", conditioned=True))
-    db = migrated_database(settings)
-    key = new_key(db, "Clinic C", "c@example.org")
-    with TestClient(create_app(settings)) as client:
-        login(client, key)
-        client.headers["X-API-Key"] = key
-        yield client, settings
-    db.dispose()
+    """A deployment that has the conditioned controller."""
+    with clinic_service(tmp_path_factory.mktemp("conditioned"), True, "Clinic C") as service:
+        yield service
 
 
 def job_params(client, body: dict) -> dict:
@@ -90,12 +102,7 @@ def test_a_subjects_jobs_run_the_conditioned_controller_unless_they_name_another
 
 
 def test_without_the_conditioned_controller_a_subjects_jobs_fall_back_to_method1(tmp_path):
-    settings = settings_for(tmp_path, trained_dir=shipped_dir(tmp_path / "trained", conditioned=False))
-    db = migrated_database(settings)
-    key = new_key(db, "Clinic F", "f@example.org")
-    with TestClient(create_app(settings)) as client:
-        login(client, key)
-        client.headers["X-API-Key"] = key
+    with clinic_service(tmp_path, False, "Clinic F") as (client, settings):
         sid = client.post("/api/v1/subjects", json={"label": "F-1", "profile": COVERED}).json()["id"]
         region = job_params(client, {"kind": "region", "subject_id": sid, "strategy": "adaptive"})
         assert (region["controller"], region["controller_choice"]) == ("method1", "fallback")
@@ -110,7 +117,6 @@ def test_without_the_conditioned_controller_a_subjects_jobs_fall_back_to_method1
         choices = page.split('id="region-controller">')[1].split("</select>")[0]
         assert "<option selected>method1</option>" in choices and "adaptive" not in choices
         assert "The profile-conditioned controller adaptive is not installed here: method1" in page
-    db.dispose()
 
 
 def test_a_region_stored_before_the_adaptation_was_recorded_says_nothing_about_it(tmp_path):

@@ -8,6 +8,17 @@ from engine.model.compiled import load_model
 from engine.model.world import load_world, mass_matrix_gather, world_views
 
 
+def step_together_and_apart(single, world, data, views, alone: list, rng, steps: int) -> None:
+    """Step the world and each separate copy in `alone` with the same random muscle tensions."""
+    for _ in range(steps):
+        tension = rng.uniform(0.0, 400.0, (len(alone), single.nu))
+        views.ctrl[:] = tension
+        mujoco.mj_step(world, data)
+        for d, t in zip(alone, tension, strict=True):
+            d.ctrl[:] = t
+            mujoco.mj_step(single, d)
+
+
 def test_copies_in_one_world_move_as_separate_simulations(rng):
     single, world = load_model(), load_world(3)
     data = mujoco.MjData(world)
@@ -18,13 +29,7 @@ def test_copies_in_one_world_move_as_separate_simulations(rng):
         d.qpos[2] += 0.03 * (i - 1)  # different pelvis tilts: different contacts and motions
         d.qvel[:] = rng.normal(0.0, 0.3, single.nv)
         views.qpos[i], views.qvel[i] = d.qpos, d.qvel
-    for _ in range(300):
-        tension = rng.uniform(0.0, 400.0, (3, single.nu))
-        views.ctrl[:] = tension
-        mujoco.mj_step(world, data)
-        for d, t in zip(alone, tension, strict=True):
-            d.ctrl[:] = t
-            mujoco.mj_step(single, d)
+    step_together_and_apart(single, world, data, views, alone, rng, 300)
     assert np.abs(np.stack([d.qpos for d in alone]) - np.stack([d.qpos for d in alone])[0]).max() > 0.01
     for i, d in enumerate(alone):
         assert views.qpos[i] == pytest.approx(d.qpos, abs=1e-10)

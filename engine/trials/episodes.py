@@ -321,7 +321,13 @@ class InProcess:
     width = 1
 
     def open(self, spec: str, controller: Controller, muscles: MuscleParameters | None) -> None:
+        import torch
+
         self._controller, self._muscles = controller, muscles
+        # One trial's networks are a few small matrix products a step: a second torch thread only spins
+        # (40 trials took 89 s of CPU with two threads, 24 s with one, on this 2-core machine). Restored on close.
+        self._torch_threads = torch.get_num_threads()
+        torch.set_num_threads(1)
 
     def map(self, chunks: list[TrialChunk], ended: Callable[[int], None]) -> list[TrialBatch]:
         count = 0
@@ -334,7 +340,9 @@ class InProcess:
         return [chunk.run(self._controller, self._muscles, on_trials_ended) for chunk in chunks]
 
     def close(self) -> None:
-        pass
+        import torch
+
+        torch.set_num_threads(getattr(self, "_torch_threads", torch.get_num_threads()))
 
 
 _WORKER: dict = {}

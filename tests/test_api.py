@@ -564,11 +564,16 @@ def finish_region_job(db, job_id: int, directory: Path) -> int:
         return store_outcome(session, job, region_payload(directory))["region_id"]
 
 
+METHOD1_REGION = {"kind": "region", "controller": "method1", "trials": 1000}
+
+
 def test_region_summary_waits_for_its_matched_reference_then_reads_against_it(service):
     client, db, keys = service
     h = auth(keys["a"])
+    # method1, whose shipped reference is the fallback until the matched one is computed (the conditioned
+    # controller a subject's job runs by default ships none).
     sid = client.post("/api/v1/subjects", json={"label": "weak", "profile": {"strength": 0.7}}, headers=h).json()["id"]
-    job = client.post("/api/v1/jobs", json={"kind": "region", "subject_id": sid, "trials": 1000}, headers=h).json()
+    job = client.post("/api/v1/jobs", json=METHOD1_REGION | {"subject_id": sid}, headers=h).json()
     with db.read() as session:
         assert session.scalar(select(func.count()).select_from(Job)) == 1
     unmatched = insert_shipped_region(db, FROZEN_REGIONS / "reference", None, None, reference=True)
@@ -607,7 +612,7 @@ def test_region_summary_waits_for_its_matched_reference_then_reads_against_it(se
     assert ensure_matched_references(db) == "matched references: none missing"
 
     # A second region sampled the same way reuses the reference: nothing more is queued.
-    job2 = client.post("/api/v1/jobs", json={"kind": "region", "subject_id": sid, "trials": 1000}, headers=h).json()
+    job2 = client.post("/api/v1/jobs", json=METHOD1_REGION | {"subject_id": sid}, headers=h).json()
     finish_region_job(db, job2["id"], PROFILES / "left_weak30")
     with db.read() as session:
         assert session.scalar(select(func.count()).select_from(Job)) == 3

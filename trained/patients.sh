@@ -9,6 +9,9 @@
 #                      side), then its 1000-trial region on those muscles into trained/conditions/CONDITION/region
 #   free-CONDITION     the same on the 6-DOF free pelvis (gait2d_free, 6 targets) for left_weak30, left_paralysed
 #                      and healthy_per_side, into trained/conditions/CONDITION/free_pelvis (region/ inside)
+#   dense-CONDITION    the retrained controller's dense 10,000-trial region (seed 0) on its muscles into
+#                      trained/conditions/CONDITION/dense, and its page over trained/method1/reference (the
+#                      healthy 10,000-trial region, sampled the same way) in dense/page
 #   seed1              method 1 again with seed 1 (the seed floor), and its healthy region
 #   no_xcom, no_upright
 #                      method 1 without the XcoM or the upright reward term (the paper's ablations), and region
@@ -101,6 +104,17 @@ page() {  # page CONDITION: the regions that exist, over the healthy reference t
     echo "page trained/conditions/$c/page"
 }
 
+dense() {  # dense CONDITION: the section-1 dense region, and its page over the healthy dense reference
+    local dir=trained/conditions/$1
+    mkdir -p "$dir/dense"
+    balance region --controller "$dir" --seed 0 --workers "$WORKERS" --trials 10000 --out "$dir/dense" \
+        --profile "$dir/profile.json" > "$dir/dense/region.log" 2>&1
+    balance conditions --region "healthy (trained/method1)=trained/method1/reference/region.json" \
+        --healthy "healthy (trained/method1)" --region "retrained=$dir/dense/region.json" --retrained retrained \
+        --title "${TITLES[$1]}, 10,000 trials" --out "$dir/dense/page" --json > /dev/null
+    echo "dense $dir/dense"
+}
+
 free_page() {  # free_page CONDITION (left_weak30 or left_paralysed)
     local c=$1 healthy=trained/conditions/healthy_per_side/free_pelvis/region/region.json
     local label="healthy, free pelvis" dir=trained/conditions/$1
@@ -158,6 +172,8 @@ for job in "$@"; do
                 out=trained/method1/profiles/$c
                 [ -f "$out/region.json" ] || region trained/method1 "$out" "trained/conditions/$c/profile.json"
             done ;;
+        dense-weak30 | dense-slow_activation | dense-left_weak30 | dense-left_paralysed)
+            dense "${job#dense-}" ;;
         free-left_weak30 | free-left_paralysed | free-healthy_per_side)
             free_condition "${job#free-}" ;;
         *)

@@ -191,7 +191,8 @@ def test_a_service_job_runs_its_trials_on_the_cluster(cluster, local_region, tmp
         with TestClient(create_app(settings)) as client:
             client.headers["X-API-Key"] = key
             subject = client.post("/api/v1/subjects", json={"label": "R-1", "profile": {}}).json()
-            job = client.post("/api/v1/jobs", json={"kind": "region", "subject_id": subject["id"], "trials": TRIALS})
+            body = {"kind": "region", "subject_id": subject["id"], "trials": TRIALS, "controller": "method1"}
+            job = client.post("/api/v1/jobs", json=body)  # method1: the controller of local_region
             job_id = job.json()["id"]
             job_processes: set[int] = set()  # every child seen while the job runs: it may start after "running"
 

@@ -193,6 +193,11 @@ def serving(settings: Settings, workers: int = 1, extra_env: dict[str, str] | No
         log.close()
 
 
+def machine() -> dict:
+    """The cores and the 1-minute load average, read when a bench's figures are returned."""
+    return {"cpus": os.cpu_count(), "load_average_1min": round(os.getloadavg()[0], 2)}
+
+
 def bench_api(requests: int = 2000, connections: int = 8, batch_states: int = 100_000, with_job: bool = True) -> dict:
     with tempfile.TemporaryDirectory(prefix="balance-bench-") as tmp:
         data_dir = Path(tmp) / "data"
@@ -218,8 +223,7 @@ def bench_api(requests: int = 2000, connections: int = 8, batch_states: int = 10
             batch = _batch(base, key, region_id, batch_states)
             job_after = api.get(f"/api/v1/jobs/{job['id']}").json()["status"] if job else None
     return {
-        "cpus": os.cpu_count(),
-        "load_average_1min": round(os.getloadavg()[0], 2),
+        **machine(),
         "region": source,
         "single_state": single,
         "batch": batch,

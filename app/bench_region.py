@@ -21,7 +21,7 @@ import httpx
 from sqlalchemy import func, select
 
 from app.accounts import create_user
-from app.bench import _free_port, serving
+from app.bench import _free_port, machine, serving
 from app.bootstrap import backfill_margin_grids, prepare
 from app.core.config import DEFAULT_CONTROLLER, Settings
 from app.db import Database
@@ -129,8 +129,7 @@ def bench_subject_region(
                 )
     times = [run["subject_to_region_s"] for run in runs]
     return {
-        "cpus": os.cpu_count(),
-        "load_average_1min": round(os.getloadavg()[0], 2),
+        **machine(),
         "profile": profile,
         "adaptive": adaptive,
         "sim_workers": sim_workers,

@@ -23,7 +23,7 @@
 #   evaluations        evaluation.json of every retrained condition (on its muscles, free pelvis included),
 #                      trained/adaptive and the experiments above: balance evaluate, 1000 trials, seed 0
 #   ablation-page      trained/experiments/ablations: the two ablations' regions over the full reward's
-#   classical          trained/lqr/page: the classical controller's region over method 1's healthy one
+#   classical-page     trained/lqr/page: the classical controller's region over method 1's healthy one
 # Every training runs 167 iterations (trained/method1's) on one rollout worker of 32 environments, seed 0
 # unless named; WORKERS (default 1) sets the region workers. A training that stops early resumes where it
 # stopped when its job is run again.
@@ -158,7 +158,7 @@ for job in "$@"; do
                 --healthy "full reward" --title "Method 1 without a reward term (the paper's ablations)" \
                 --out trained/experiments/ablations --json > /dev/null
             echo "page trained/experiments/ablations" ;;
-        classical)
+        classical-page)
             balance conditions --region "method 1=trained/method1/profiles/healthy/region.json" \
                 --region "classical LQR (no learning)=trained/lqr/region/region.json" --healthy "method 1" \
                 --title "Healthy: the classical controller beside method 1" --out trained/lqr/page --json > /dev/null

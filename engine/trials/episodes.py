@@ -319,6 +319,8 @@ class InProcess:
     """The chunks one after another in this process (one worker); progress as trials end."""
 
     width = 1
+    _torch_threads: int | None = None
+    """The caller's torch thread count while open."""
 
     def open(self, spec: str, controller: Controller, muscles: MuscleParameters | None) -> None:
         import torch
@@ -340,9 +342,11 @@ class InProcess:
         return [chunk.run(self._controller, self._muscles, on_trials_ended) for chunk in chunks]
 
     def close(self) -> None:
-        import torch
+        if self._torch_threads is not None:
+            import torch
 
-        torch.set_num_threads(getattr(self, "_torch_threads", torch.get_num_threads()))
+            torch.set_num_threads(self._torch_threads)
+            self._torch_threads = None
 
 
 _WORKER: dict = {}

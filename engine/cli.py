@@ -16,6 +16,7 @@ import numpy as np
 from engine.learn.config import TrainConfig
 from engine.options import add_flags, float_range, from_flags, int_range
 from engine.sim.config import EnvConfig
+from engine.sim.profiles import ProfileDistribution
 from engine.sim.rewards import RewardConfig
 
 TRAIN_TASK_FLAGS = ("pelvis_joint", "kp", "kv", "symmetric_action", "target_smoothing_s")
@@ -152,8 +153,17 @@ def cmd_train(args: argparse.Namespace) -> int:
     profile = load_profile(args.profile) if args.profile else None
     if profile is not None and config.patient_profiles:
         raise UsageError("--profile trains on one patient, --patient-profiles over many: give one of them")
+    profiles = from_flags(ProfileDistribution, args)
+    if not config.patient_profiles and profiles != ProfileDistribution():
+        raise UsageError("the profile distribution's flags (--p-side, --side-min, ...) need --patient-profiles true")
     meta = train(
-        Path(args.out), config, resume=args.resume, init_from=init_from, env_config=env_config, profile=profile
+        Path(args.out),
+        config,
+        resume=args.resume,
+        init_from=init_from,
+        env_config=env_config,
+        profile=profile,
+        profiles=profiles if config.patient_profiles else None,
     )
     _print(
         {k: meta[k] for k in ("name", "method", "iterations", "transitions", "wall_time_s", "best_training_success")},
@@ -454,6 +464,7 @@ def command_line() -> CommandLine:
     )
     add_flags(tr, RewardConfig)
     add_flags(tr, EnvConfig, only=TRAIN_TASK_FLAGS)
+    add_flags(tr, ProfileDistribution)
     ray_option(tr, "rollout workers (as Ray actors, --workers of them)", tasks=False)
     tr.add_argument("--json", action="store_true", help=JSON_HELP)
     tr.set_defaults(fn=cmd_train)

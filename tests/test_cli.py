@@ -103,6 +103,12 @@ def test_train_flags_come_from_the_train_config():
     assert bad.returncode == 2 and "--seed must be an integer in [0, 2147483647], got -1" in bad.stderr
     missing = _balance("train", "--out", "unused")
     assert missing.returncode == 2 and "required: --method" in missing.stderr
+    # The profile distribution of a conditioned controller is a set of flags too, and only for one.
+    assert "--p-side FLOAT Probability of one weaker side. In [0.0, 1.0]; default 0.4." in help_text
+    bad = _balance("train", "--method", "1", "--out", "unused", "--p-side-at-min", "1.5")
+    assert bad.returncode == 2 and "--p-side-at-min must be a finite number in [0.0, 1.0], got 1.5" in bad.stderr
+    lonely = _balance("train", "--method", "1", "--out", "unused", "--side-min", "0.2")
+    assert lonely.returncode == 2 and "need --patient-profiles true" in lonely.stderr
 
 
 def test_flags_parse_into_the_config_with_its_defaults():

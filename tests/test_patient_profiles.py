@@ -99,6 +99,19 @@ def test_profile_observation_is_the_environments_muscles():
     assert len({tuple(row) for row in obs[:, BODY_OBSERVATION_DIM:].round(6)}) > 32
 
 
+def test_a_weaker_side_can_be_drawn_at_its_lowest_strength():
+    uniform = ProfileDistribution(p_uniform=0, p_side=1, side_min=0.0, p_group=0, p_slow=0)
+    strength, _, _ = uniform.sample(np.random.default_rng(0), 2000)
+    weaker = strength.reshape(-1, 2, 9).min(axis=1).min(axis=1)
+    assert (weaker == 0).mean() == 0  # U(0, 1) never draws 0 itself
+    half = replace(uniform, p_side_at_min=0.5)
+    strength, _, _ = half.sample(np.random.default_rng(0), 2000)
+    sides = strength.reshape(-1, 2, 9)
+    paralysed = (sides == 0).all(axis=2).any(axis=1)
+    assert abs(paralysed.mean() - 0.5) < 0.04
+    assert ((sides == 1).all(axis=2).any(axis=1)).all()  # the other side untouched
+
+
 def test_a_controller_trained_over_patients_reads_the_profile(tmp_path):
     config = TrainConfig(
         iterations=1,
@@ -108,12 +121,13 @@ def test_a_controller_trained_over_patients_reads_the_profile(tmp_path):
         mcn_pretrain_steps=5,
         patient_profiles=True,
     )
-    trainer = Trainer(
-        tmp_path, config, PPOConfig(transitions_per_iteration=64, epochs=1, minibatch_size=32), log=lambda *_: None
-    )
+    distribution = ProfileDistribution(side_min=0.2, p_side_at_min=0.5)
+    ppo = PPOConfig(transitions_per_iteration=64, epochs=1, minibatch_size=32)
+    trainer = Trainer(tmp_path, config, ppo, log=lambda *_: None, profiles=distribution)
     trainer.run()
     save_controller(tmp_path, trainer.env_config(), trainer.ppo, trainer.model, trainer.norm, trainer.mcn)
-    assert trainer.write_metadata()["profile_distribution"]["side_min"] == 0.0
+    assert trainer.write_metadata()["profile_distribution"]["side_min"] == 0.2
+    assert Trainer.resume(tmp_path, log=lambda *_: None).profiles == distribution
     controller = load_controller(tmp_path)
     assert controller.env_config.profile_observation and not controller.env_config.symmetric_action
     env = BatchedBalanceEnv(1, controller.env_config, controller.coordinator(), seed=0)
@@ -125,7 +139,8 @@ def test_a_controller_trained_over_patients_reads_the_profile(tmp_path):
     assert np.abs(healthy_targets - weak_targets).max() > 1e-4
     with torch.no_grad():
         assert controller.policy.policy[0].in_features == BODY_OBSERVATION_DIM + PROFILE_FEATURES
-    assert profile_adaptation(tmp_path, MuscleProfile(side_strength={"l": 0.0})) == "within its training range"
+    assert profile_adaptation(tmp_path, MuscleProfile(side_strength={"l": 0.2})) == "within its training range"
+    assert profile_adaptation(tmp_path, MuscleProfile(side_strength={"l": 0.0})) == "extrapolation"
     assert profile_adaptation(tmp_path, MuscleProfile(strength=0.2)) == "extrapolation"
 
 

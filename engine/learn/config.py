@@ -9,7 +9,6 @@ from typing import Annotated
 from annotated_types import Ge, Gt, Interval
 
 from engine.options import SEED_MAX
-from engine.sim.profiles import ProfileDistribution
 from engine.sim.rsi import REFERENCE_ANKLE_RAD, InitialStateDistribution, method_distribution
 
 
@@ -58,12 +57,8 @@ class TrainConfig:
     best_window: Annotated[int, Ge(1)] = 20
     """Iterations over which the success fraction that selects the best networks is averaged."""
     patient_profiles: bool = False
-    """Train one controller over patients: every episode draws its muscles from
+    """Train one controller over patients: every episode draws its muscles from an
     engine.sim.profiles.ProfileDistribution, the CPN observes the profile and sets each side's targets."""
-
-    def profiles(self) -> ProfileDistribution | None:
-        """The muscle profiles training draws from (None: the healthy model only)."""
-        return ProfileDistribution() if self.patient_profiles else None
 
     def distribution(self, phase: int) -> InitialStateDistribution:
         return method_distribution(

@@ -30,7 +30,7 @@ from engine.model.constants import physics_hz
 from engine.provenance import git_commit
 from engine.sim.balance_env import TERMINATION_REASONS, EnvConfig, action_dim, observation_dim
 from engine.sim.coordination import MCNConfig, MuscleCoordinationNet
-from engine.sim.profiles import PROFILE_FEATURES, MuscleProfile, profile_features
+from engine.sim.profiles import PROFILE_FEATURES, MuscleProfile, ProfileDistribution, profile_features
 
 CHECKPOINT_FILE = "checkpoint.pt"
 CURVE_FILE = "curve.csv"
@@ -59,11 +59,16 @@ class Trainer:
         init_from: Path | None = None,
         log=print,
         profile: MuscleProfile | None = None,
+        profiles: ProfileDistribution | None = None,
     ):
         """profile: one patient's muscles to train on (a condition of the paper's section 3); healthy by
-        default. Not with config.patient_profiles, which draws a patient for every episode."""
+        default. Not with config.patient_profiles, which draws a patient for every episode from `profiles`
+        (ProfileDistribution() by default)."""
         if profile is not None and config.patient_profiles:
             raise ValueError("a fixed profile and patient_profiles exclude each other")
+        if profiles is not None and not config.patient_profiles:
+            raise ValueError("a profile distribution is drawn from only with patient_profiles")
+        self.profiles = (profiles or ProfileDistribution()) if config.patient_profiles else None
         self.out, self.config, self.log = out, config, log
         self.profile = None if profile is None or profile.is_healthy() else profile
         self.ppo = ppo or PPOConfig()
@@ -105,7 +110,7 @@ class Trainer:
             c.envs_per_worker,
             seed,
             muscles=self.profile.muscles() if self.profile else None,
-            profiles=c.profiles(),
+            profiles=self.profiles,
         )
         self.pool = start_sampler(args)
 
@@ -126,6 +131,7 @@ class Trainer:
             "rng": self.rng.bit_generator.state,
             "buffer": self.buffer.latest(CHECKPOINT_TUPLES),
             "profile": self.profile.model_dump() if self.profile else None,
+            "profile_distribution": asdict(self.profiles) if self.profiles else None,
         }
         tmp = self.out / (CHECKPOINT_FILE + ".tmp")
         torch.save(payload, tmp)
@@ -145,6 +151,7 @@ class Trainer:
             env_config_from_dict(saved["env_config"]),
             log=log,
             profile=MuscleProfile(**saved["profile"]) if saved.get("profile") else None,
+            profiles=dataclass_from_dict(ProfileDistribution, d) if (d := saved.get("profile_distribution")) else None,
         )
         trainer.model.load_state_dict(saved["model"])
         trainer.optimiser.load_state_dict(saved["optimiser"])
@@ -177,7 +184,7 @@ class Trainer:
     def _widened(self, saved: dict) -> tuple[dict, dict]:
         """A healthy controller's networks widened to this conditioned one's (engine.learn.widen): the
         profile columns normalised by the training distribution's own statistics."""
-        distribution = self.config.profiles()
+        distribution = self.profiles
         extra = self.obs_dim - saved["obs_dim"]
         if distribution is None or extra != PROFILE_FEATURES:
             raise ValueError(
@@ -410,7 +417,7 @@ class Trainer:
             "ppo_config": asdict(self.ppo),
             "env_config": asdict(self.env_config()),
             "mcn": self.mcn_report,
-            "profile_distribution": asdict(p) if (p := self.config.profiles()) else None,
+            "profile_distribution": asdict(self.profiles) if self.profiles else None,
             "profile": self.profile.model_dump() if self.profile else None,
             **(extra or {}),
         }
@@ -455,13 +462,17 @@ def train(
     log=print,
     env_config: EnvConfig | None = None,
     profile: MuscleProfile | None = None,
+    profiles: ProfileDistribution | None = None,
 ) -> dict:
-    """Train (or resume, with the checkpoint's task and profile) into `out` on `profile`'s muscles (healthy by
-    default); save the final networks as the controller, keep `best/`."""
+    """Train (or resume, with the checkpoint's task and profiles) into `out` on `profile`'s muscles (healthy
+    by default) or, with config.patient_profiles, over `profiles`; save the final networks as the controller,
+    keep `best/`."""
     if resume and (out / CHECKPOINT_FILE).exists():
         trainer = Trainer.resume(out, config.iterations, log)
     else:
-        trainer = Trainer(out, config, env_config=env_config, init_from=init_from, log=log, profile=profile)
+        trainer = Trainer(
+            out, config, env_config=env_config, init_from=init_from, log=log, profile=profile, profiles=profiles
+        )
     trainer.run()
     if trainer.state.curve:
         (out / "curve.html").write_text(curve_html(trainer.state.curve, out.name))

@@ -12,8 +12,10 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
+from annotated_types import Interval
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from engine.model.compiled import MUSCLE_NAMES, SIDES
@@ -21,6 +23,8 @@ from engine.sim.muscles import MuscleParameters
 
 STRENGTH_MIN, STRENGTH_MAX = 0.0, 2.0
 TAU_SCALE_MIN, TAU_SCALE_MAX = 0.25, 4.0
+Probability = Annotated[float, Interval(ge=0.0, le=1.0)]
+Scale = Annotated[float, Interval(ge=0.0, le=1.0)]
 MUSCLE_KEYS = tuple(MUSCLE_NAMES) + tuple(f"{m}_{s}" for m in MUSCLE_NAMES for s in SIDES)
 
 
@@ -140,27 +144,31 @@ class ProfileDistribution:
     """Random muscle profiles for training one controller over patients. Each component is drawn
     independently with its probability, so that combinations (a weaker side that is also slow) occur:
     - uniform weakness: every muscle scaled by U(uniform_min, 1);
-    - one side weaker: a random side scaled by U(side_min, 1) (0: hemiplegia);
+    - one side weaker: a random side scaled by U(side_min, 1), or by side_min itself with probability
+      p_side_at_min (0: hemiplegia);
     - one group weaker: a random MUSCLE_GROUPS group, both sides, scaled by U(group_min, 1);
     - slower activation: both time constants scaled by U(1, tau_max) together.
     Scales multiply where components overlap. The healthy profile is drawn with probability
     prod(1 - p) over the components (about 0.18 by default) and in no other way."""
 
-    p_uniform: float = 0.4
+    p_uniform: Probability = 0.4
     """Probability of uniform weakness."""
-    uniform_min: float = 0.3
+    uniform_min: Scale = 0.3
     """Lowest uniform strength scale."""
-    p_side: float = 0.4
+    p_side: Probability = 0.4
     """Probability of one weaker side."""
-    side_min: float = 0.0
+    side_min: Scale = 0.0
     """Lowest strength scale of the weaker side."""
-    p_group: float = 0.3
+    p_side_at_min: Probability = 0.0
+    """Probability that a weaker side is drawn at side_min exactly instead of from U(side_min, 1) (with
+    side_min 0: hemiplegia, which a uniform draw almost never gives)."""
+    p_group: Probability = 0.3
     """Probability of one weaker muscle group."""
-    group_min: float = 0.3
+    group_min: Scale = 0.3
     """Lowest strength scale of the weaker group."""
-    p_slow: float = 0.3
+    p_slow: Probability = 0.3
     """Probability of slower activation and deactivation."""
-    tau_max: float = 2.0
+    tau_max: Annotated[float, Interval(ge=1.0, le=TAU_SCALE_MAX)] = 2.0
     """Largest time-constant scale."""
 
     def sample(self, rng: np.random.Generator, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -170,7 +178,10 @@ class ProfileDistribution:
         uniform = on(self.p_uniform)
         strength[uniform] *= rng.uniform(self.uniform_min, 1.0, uniform.sum())[:, None, None]
         side = np.flatnonzero(on(self.p_side))
-        strength[side, rng.integers(len(SIDES), size=side.size)] *= rng.uniform(self.side_min, 1.0, side.size)[:, None]
+        side_scale = rng.uniform(self.side_min, 1.0, side.size)
+        if self.p_side_at_min > 0:  # drawn only when used, so that earlier trainings' draws are unchanged
+            side_scale[rng.random(side.size) < self.p_side_at_min] = self.side_min
+        strength[side, rng.integers(len(SIDES), size=side.size)] *= side_scale[:, None]
         groups = list(MUSCLE_GROUPS.values())
         for i in np.flatnonzero(on(self.p_group)):
             columns = [MUSCLE_NAMES.index(m) for m in groups[rng.integers(len(groups))]]

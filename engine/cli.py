@@ -153,6 +153,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     profile = load_profile(args.profile) if args.profile else None
     if profile is not None and config.patient_profiles:
         raise UsageError("--profile trains on one patient, --patient-profiles over many: give one of them")
+    if config.init_std is not None and init_from is None:
+        raise UsageError("--init-std restarts the exploration of a fine-tune: it needs --init-from")
     profiles = from_flags(ProfileDistribution, args)
     if not config.patient_profiles and profiles != ProfileDistribution():
         raise UsageError("the profile distribution's flags (--p-side, --side-min, ...) need --patient-profiles true")

@@ -55,12 +55,15 @@ def _planar_rollout(config: EnvConfig) -> dict[str, np.ndarray]:
     }
 
 
-def test_the_planar_task_is_bit_for_bit_what_it_was_before_the_free_variant():
-    """tests/data/planar_rollout.npz was written by this rollout with the code before the free variant."""
+def test_the_planar_task_is_what_it_was_before_the_free_variant():
+    """tests/data/planar_rollout.npz was written by this rollout with the code before the free variant. Bit for
+    bit up to rounding: another numpy or MuJoCo build may sum in another order (a fresh install differed by up
+    to 3e-15 on the same code); a change to the task moves it by orders of magnitude more."""
     recorded = np.load(PLANAR_ROLLOUT)
     for name, config in {"symmetric": EnvConfig(), "per_side": EnvConfig(symmetric_action=False)}.items():
         for key, value in _planar_rollout(config).items():
-            np.testing.assert_array_equal(value, recorded[f"{name}_{key}"], err_msg=f"{name} {key}")
+            want = recorded[f"{name}_{key}"]
+            np.testing.assert_allclose(value, want, rtol=1e-12, atol=1e-13, err_msg=f"{name} {key}")
 
 
 def _foot_com_speed(m: mujoco.MjModel, d: mujoco.MjData, feet: tuple[int, int]) -> float:

@@ -56,6 +56,9 @@ class TrainConfig:
     """Iterations between checkpoints."""
     best_window: Annotated[int, Ge(1)] = 20
     """Iterations over which the success fraction that selects the best networks is averaged."""
+    init_std: Annotated[float | None, Interval(gt=0, le=2)] = None
+    """With init_from: the policy's action SD (scaled targets) to restart from; None keeps the loaded
+    controller's own. A fine-tune that must find a new way to stand needs a fresh run's exploration."""
     patient_profiles: bool = False
     """Train one controller over patients: every episode draws its muscles from an
     engine.sim.profiles.ProfileDistribution, the CPN observes the profile and sets each side's targets."""

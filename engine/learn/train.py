@@ -214,6 +214,9 @@ class Trainer:
         fresh = self.state.iteration == 0
         if fresh and self.init_from is not None:
             self.load_networks(self.init_from)
+            if self.config.init_std is not None:
+                with torch.no_grad():
+                    self.model.log_std.fill_(float(np.log(self.config.init_std)))
             self.state.phase = 2
             self.mcn_report["init_from"] = str(self.init_from)
         elif fresh and self.config.method == 2:

@@ -193,6 +193,18 @@ def test_only_a_healthy_controller_widens_to_a_conditioned_one():
         bigger.load_networks(SHIPPED_METHOD1)
 
 
+@pytest.mark.parametrize("init_std", [None, 0.4])
+def test_a_fine_tune_keeps_the_loaded_exploration_unless_told_to_restart_it(tmp_path, init_std):
+    config = TrainConfig(iterations=1, workers=1, envs_per_worker=4, init_std=init_std)
+    ppo = PPOConfig(transitions_per_iteration=64, epochs=1, minibatch_size=32)
+    trainer = Trainer(tmp_path, config, ppo, init_from=SHIPPED_METHOD1, log=lambda *_: None)
+    trainer.run()
+    loaded = load_controller(SHIPPED_METHOD1).policy.log_std.detach().exp().mean().item()
+    expected = loaded if init_std is None else init_std
+    assert abs(loaded - 0.4) > 0.05  # the two cases differ
+    assert trainer.state.curve[-1]["policy_std"] == pytest.approx(expected, rel=0.02)  # one small update
+
+
 def test_a_controller_retrained_on_one_patient_knows_its_profile(tmp_path):
     weak = MuscleProfile(side_strength={"l": 0.7})
     config = TrainConfig(iterations=1, workers=1, envs_per_worker=4, mcn_pretrain_transitions=64, mcn_pretrain_steps=5)

@@ -15,7 +15,8 @@
 #   seed1              method 1 again with seed 1 (the seed floor), and its healthy region
 #   no_xcom, no_upright
 #                      method 1 without the XcoM or the upright reward term (the paper's ablations), and region
-#   adaptive-regions   trained/adaptive's 1000-trial region on every condition's muscles
+#   adaptive-regions   the conditioned controller's 1000-trial region on every condition's muscles, into
+#                      ADAPTIVE/conditions/CONDITION (ADAPTIVE: trained/adaptive by default)
 #   healthy-regions    trained/method1's region on the muscles of every patient condition that has none yet
 #   pages              trained/conditions/CONDITION/page: balance conditions over every region there is of it
 #   free-pages         trained/conditions/CONDITION/free_pelvis/page: the free-pelvis retrained region over the
@@ -31,6 +32,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 WORKERS="${WORKERS:-1}"
+ADAPTIVE="${ADAPTIVE:-trained/adaptive}"
 ITERATIONS=167
 
 train() {  # train OUT [balance train flags...]
@@ -140,7 +142,7 @@ for job in "$@"; do
             region "$dir" "$dir/region" "$HEALTHY" ;;
         adaptive-regions)
             for c in "${CONDITIONS[@]}"; do
-                region trained/adaptive "trained/adaptive/conditions/$c" "trained/conditions/$c/profile.json"
+                region "$ADAPTIVE" "$ADAPTIVE/conditions/$c" "trained/conditions/$c/profile.json"
             done ;;
         evaluations)
             for c in "${CONDITIONS[@]}"; do evaluation "trained/conditions/$c" "trained/conditions/$c/profile.json"; done

@@ -12,6 +12,8 @@
 #   dense-CONDITION    the retrained controller's dense 10,000-trial region (seed 0) on its muscles into
 #                      trained/conditions/CONDITION/dense, and its page over trained/method1/reference (the
 #                      healthy 10,000-trial region, sampled the same way) in dense/page
+#   adaptive-dense     the conditioned controller's dense region on every condition's muscles, into
+#                      ADAPTIVE/conditions/CONDITION/dense, and each condition's dense page again with it
 #   seed1              method 1 again with seed 1 (the seed floor), and its healthy region
 #   no_xcom, no_upright
 #                      method 1 without the XcoM or the upright reward term (the paper's ablations), and region
@@ -106,15 +108,26 @@ page() {  # page CONDITION: the regions that exist, over the healthy reference t
     echo "page trained/conditions/$c/page"
 }
 
-dense() {  # dense CONDITION: the section-1 dense region, and its page over the healthy dense reference
-    local dir=trained/conditions/$1
+dense_region() {  # dense_region CONTROLLER OUT PROFILE: 10,000 trials, seed 0
+    mkdir -p "$2"
+    balance region --controller "$1" --seed 0 --workers "$WORKERS" --trials 10000 --out "$2" --profile "$3" \
+        > "$2/region.log" 2>&1
+    echo "dense region $2"
+}
+
+dense_page() {  # dense_page CONDITION: its dense regions over the healthy dense reference
+    local dir=trained/conditions/$1 healthy="healthy (trained/method1)"
+    local args=(--region "$healthy=trained/method1/reference/region.json" --healthy "$healthy")
+    if [ "$1" = healthy_per_side ]; then
+        args+=(--retrained "$healthy")
+    else
+        args+=(--region "retrained=$dir/dense/region.json" --retrained retrained)
+    fi
+    local conditioned=$ADAPTIVE/conditions/$1/dense/region.json
+    [ -f "$conditioned" ] && args+=(--region "conditioned ($ADAPTIVE)=$conditioned")
     mkdir -p "$dir/dense"
-    balance region --controller "$dir" --seed 0 --workers "$WORKERS" --trials 10000 --out "$dir/dense" \
-        --profile "$dir/profile.json" > "$dir/dense/region.log" 2>&1
-    balance conditions --region "healthy (trained/method1)=trained/method1/reference/region.json" \
-        --healthy "healthy (trained/method1)" --region "retrained=$dir/dense/region.json" --retrained retrained \
-        --title "${TITLES[$1]}, 10,000 trials" --out "$dir/dense/page" --json > /dev/null
-    echo "dense $dir/dense"
+    balance conditions "${args[@]}" --title "${TITLES[$1]}, 10,000 trials" --out "$dir/dense/page" --json > /dev/null
+    echo "page $dir/dense/page"
 }
 
 free_page() {  # free_page CONDITION (left_weak30 or left_paralysed)
@@ -175,7 +188,14 @@ for job in "$@"; do
                 [ -f "$out/region.json" ] || region trained/method1 "$out" "trained/conditions/$c/profile.json"
             done ;;
         dense-weak30 | dense-slow_activation | dense-left_weak30 | dense-left_paralysed)
-            dense "${job#dense-}" ;;
+            c=${job#dense-}
+            dense_region "trained/conditions/$c" "trained/conditions/$c/dense" "trained/conditions/$c/profile.json"
+            dense_page "$c" ;;
+        adaptive-dense)
+            for c in "${CONDITIONS[@]}"; do
+                dense_region "$ADAPTIVE" "$ADAPTIVE/conditions/$c/dense" "trained/conditions/$c/profile.json"
+                dense_page "$c"
+            done ;;
         free-left_weak30 | free-left_paralysed | free-healthy_per_side)
             free_condition "${job#free-}" ;;
         *)

@@ -227,8 +227,8 @@ def test_a_controller_retrained_on_one_patient_knows_its_profile(tmp_path):
 
 def test_the_shipped_conditioned_controller_acts_on_the_profile_it_observes():
     """trained/adaptive reads the patient's profile: the same body state with another profile gives other
-    targets, and the same initial state ends otherwise on other muscles."""
-    from engine.trials.simulate import run_trial
+    targets; with the left side at 0% it stands, on another posture, where the healthy method 1 falls."""
+    from engine.trials.simulate import JOINT_COLUMNS, run_trial
 
     shipped = Path(__file__).parents[1] / "trained" / "adaptive"
     controller = load_controller(shipped)
@@ -239,7 +239,11 @@ def test_the_shipped_conditioned_controller_acts_on_the_profile_it_observes():
     np.testing.assert_array_equal(obs[0, :BODY_OBSERVATION_DIM], obs[1, :BODY_OBSERVATION_DIM])
     targets = controller.targets(obs)
     assert np.abs(targets[0] - targets[1]).max() > 1e-3
-    healthy = run_trial(controller, 0.1, 0.0, 3.0)
-    paralysed = run_trial(controller, 0.1, 0.0, 3.0, MuscleProfile(side_strength={"l": 0.0}).muscles())
-    assert healthy.reason in ("time_limit", "settled")
-    assert paralysed.reason in ("slide", "lift", "fall") and paralysed.end_time < 3.0
+    hemiplegia = MuscleProfile(side_strength={"l": 0.0}).muscles()
+    healthy = run_trial(controller, 0.1, 0.0, 5.0)
+    paralysed = run_trial(controller, 0.1, 0.0, 5.0, hemiplegia)
+    not_adapted = run_trial(load_controller(SHIPPED_METHOD1), 0.1, 0.0, 5.0, hemiplegia)
+    assert healthy.reason in ("time_limit", "settled") and paralysed.reason in ("time_limit", "settled")
+    assert not_adapted.reason in ("slide", "lift", "fall") and not_adapted.end_time < 5.0
+    knee_l = JOINT_COLUMNS.index("knee_l")
+    assert abs(paralysed.joints[-1, knee_l] - healthy.joints[-1, knee_l]) > 0.05  # measured: 0.11 rad

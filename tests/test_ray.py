@@ -200,7 +200,8 @@ def test_a_service_job_runs_its_trials_on_the_cluster(cluster, local_region, tmp
                 job_processes.update(children_of(worker.pid))
                 return j["status"] not in ("queued", "running")
 
-            done = wait_for(client, job_id, ended, 180)
+            # A bound, not a speed check: 40 trials at the job's niceness took over 180 s beside a dense region.
+            done = wait_for(client, job_id, ended, 600)
             assert done["status"] == "succeeded", done["error"]
             region_id = done["result"]["region_id"]
             csv = client.get(f"/api/v1/regions/{region_id}/trials.csv").text

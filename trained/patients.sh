@@ -48,10 +48,10 @@ train() {  # train OUT [balance train flags...]
     echo "trained $out"
 }
 
-region() {  # region CONTROLLER OUT PROFILE
+region() {  # region CONTROLLER OUT PROFILE [TRIALS]: seed 0, 1000 trials unless named
     mkdir -p "$2"
-    balance region --controller "$1" --seed 0 --workers "$WORKERS" --trials 1000 --out "$2" --profile "$3" \
-        > "$2/region.log" 2>&1
+    balance region --controller "$1" --seed 0 --workers "$WORKERS" --trials "${4:-1000}" --out "$2" \
+        --profile "$3" > "$2/region.log" 2>&1
     echo "region $2"
 }
 
@@ -100,19 +100,12 @@ page() {  # page CONDITION: the regions that exist, over the healthy reference t
     fi
     local other=trained/method1/profiles/$c/region.json
     [ -f "$other" ] && [ "$c" != healthy_per_side ] && args+=(--region "healthy controller, not adapted=$other")
-    other=trained/adaptive/conditions/$c/region.json
-    [ -f "$other" ] && args+=(--region "conditioned (trained/adaptive)=$other")
+    other=$ADAPTIVE/conditions/$c/region.json
+    [ -f "$other" ] && args+=(--region "conditioned ($ADAPTIVE)=$other")
     [ "$c" = healthy_per_side ] && args+=(--region "method 1 (symmetric targets)=trained/method1/profiles/healthy/region.json")
     balance conditions "${args[@]}" --title "${TITLES[$c]}" --out "trained/conditions/$c/page" --json \
         > /dev/null
     echo "page trained/conditions/$c/page"
-}
-
-dense_region() {  # dense_region CONTROLLER OUT PROFILE: 10,000 trials, seed 0
-    mkdir -p "$2"
-    balance region --controller "$1" --seed 0 --workers "$WORKERS" --trials 10000 --out "$2" --profile "$3" \
-        > "$2/region.log" 2>&1
-    echo "dense region $2"
 }
 
 dense_page() {  # dense_page CONDITION: its dense regions over the healthy dense reference
@@ -189,11 +182,11 @@ for job in "$@"; do
             done ;;
         dense-weak30 | dense-slow_activation | dense-left_weak30 | dense-left_paralysed)
             c=${job#dense-}
-            dense_region "trained/conditions/$c" "trained/conditions/$c/dense" "trained/conditions/$c/profile.json"
+            region "trained/conditions/$c" "trained/conditions/$c/dense" "trained/conditions/$c/profile.json" 10000
             dense_page "$c" ;;
         adaptive-dense)
             for c in "${CONDITIONS[@]}"; do
-                dense_region "$ADAPTIVE" "$ADAPTIVE/conditions/$c/dense" "trained/conditions/$c/profile.json"
+                region "$ADAPTIVE" "$ADAPTIVE/conditions/$c/dense" "trained/conditions/$c/profile.json" 10000
                 dense_page "$c"
             done ;;
         free-left_weak30 | free-left_paralysed | free-healthy_per_side)

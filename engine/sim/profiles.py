@@ -23,8 +23,8 @@ from engine.sim.muscles import MuscleParameters
 
 STRENGTH_MIN, STRENGTH_MAX = 0.0, 2.0
 TAU_SCALE_MIN, TAU_SCALE_MAX = 0.25, 4.0
-Probability = Annotated[float, Interval(ge=0.0, le=1.0)]
-Scale = Annotated[float, Interval(ge=0.0, le=1.0)]
+UnitInterval = Annotated[float, Interval(ge=0.0, le=1.0)]
+"""A probability, or a strength scale no higher than healthy."""
 MUSCLE_KEYS = tuple(MUSCLE_NAMES) + tuple(f"{m}_{s}" for m in MUSCLE_NAMES for s in SIDES)
 
 
@@ -151,22 +151,22 @@ class ProfileDistribution:
     Scales multiply where components overlap. The healthy profile is drawn with probability
     prod(1 - p) over the components (about 0.18 by default) and in no other way."""
 
-    p_uniform: Probability = 0.4
+    p_uniform: UnitInterval = 0.4
     """Probability of uniform weakness."""
-    uniform_min: Scale = 0.3
+    uniform_min: UnitInterval = 0.3
     """Lowest uniform strength scale."""
-    p_side: Probability = 0.4
+    p_side: UnitInterval = 0.4
     """Probability of one weaker side."""
-    side_min: Scale = 0.0
+    side_min: UnitInterval = 0.0
     """Lowest strength scale of the weaker side."""
-    p_side_at_min: Probability = 0.0
+    p_side_at_min: UnitInterval = 0.0
     """Probability that a weaker side is drawn at side_min exactly instead of from U(side_min, 1) (with
     side_min 0: hemiplegia, which a uniform draw almost never gives)."""
-    p_group: Probability = 0.3
+    p_group: UnitInterval = 0.3
     """Probability of one weaker muscle group."""
-    group_min: Scale = 0.3
+    group_min: UnitInterval = 0.3
     """Lowest strength scale of the weaker group."""
-    p_slow: Probability = 0.3
+    p_slow: UnitInterval = 0.3
     """Probability of slower activation and deactivation."""
     tau_max: Annotated[float, Interval(ge=1.0, le=TAU_SCALE_MAX)] = 2.0
     """Largest time-constant scale."""

@@ -156,6 +156,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     if config.init_std is not None and init_from is None:
         raise UsageError("--init-std restarts the exploration of a fine-tune: it needs --init-from")
     profiles = from_flags(ProfileDistribution, args)
+    validation = labelled_paths(args.validation_profile, "--validation-profile", "PROFILE.json")
+    if validation and not config.validate_every:
+        raise UsageError("--validation-profile names what the validation runs: it needs --validate-every above 0")
     if not config.patient_profiles and profiles != ProfileDistribution():
         raise UsageError("the profile distribution's flags (--p-side, --side-min, ...) need --patient-profiles true")
     meta = train(
@@ -166,6 +169,9 @@ def cmd_train(args: argparse.Namespace) -> int:
         env_config=env_config,
         profile=profile,
         profiles=profiles if config.patient_profiles else None,
+        validation_profiles=tuple(
+            (label, load_profile(str(path), "--validation-profile")) for label, path in validation.items()
+        ),
     )
     _print(
         {k: meta[k] for k in ("name", "method", "iterations", "transitions", "wall_time_s", "best_training_success")},
@@ -208,8 +214,8 @@ def cmd_region(args: argparse.Namespace) -> int:
     return 0
 
 
-def load_profile(path: str):
-    """The MuscleProfile in a JSON file; a UsageError with one line per problem otherwise."""
+def load_profile(path: str, flag: str = "--profile"):
+    """The MuscleProfile in a JSON file; a UsageError with one line per problem (naming `flag`) otherwise."""
     from pydantic import ValidationError
 
     from engine.sim.profiles import MuscleProfile
@@ -217,7 +223,7 @@ def load_profile(path: str):
     try:
         text = Path(path).read_text()
     except OSError as e:
-        raise UsageError(f"--profile {path}: cannot read it ({e.strerror or e})") from None
+        raise UsageError(f"{flag} {path}: cannot read it ({e.strerror or e})") from None
     try:
         return MuscleProfile.model_validate_json(text)
     except ValidationError as e:
@@ -229,14 +235,14 @@ def load_profile(path: str):
                 message = f"not valid JSON ({error.get('ctx', {}).get('error', message)})"
             elif isinstance(error.get("input"), int | float | str):
                 message += f", got {error['input']!r}"
-            lines.append(f"--profile {path}: {where}: {message}")
+            lines.append(f"{flag} {path}: {where}: {message}")
         raise UsageError("\n".join(lines)) from None
 
 
 def cmd_report(args: argparse.Namespace) -> int:
     from engine.analyses.paper_report import paper_report
 
-    result = paper_report(args.controller, Path(args.out), labelled_regions(args.region), args.seed, args.successes)
+    result = paper_report(args.controller, Path(args.out), labelled_paths(args.region), args.seed, args.successes)
     _print({"out": str(Path(args.out) / "report.html"), "leans": result["leans"]}, args.json)
     return 0
 
@@ -253,21 +259,21 @@ def cmd_rest_muscles(args: argparse.Namespace) -> int:
     return 0
 
 
-def labelled_regions(items: list[str] | None) -> dict[str, Path]:
-    """--region LABEL=PATH/region.json flags as {label: path}; underscores in a label read as spaces."""
-    regions = {}
+def labelled_paths(items: list[str] | None, flag: str = "--region", path: str = "PATH/region.json") -> dict[str, Path]:
+    """Repeated `flag` LABEL=PATH flags as {label: path}; underscores in a label read as spaces."""
+    paths = {}
     for item in items or []:
-        label, _, path = item.partition("=")
-        if not path:
-            raise UsageError(f"--region expects LABEL=PATH/region.json, got {item!r}")
-        regions[label.replace("_", " ")] = Path(path)
-    return regions
+        label, _, value = item.partition("=")
+        if not value or not label:
+            raise UsageError(f"{flag} expects LABEL={path}, got {item!r}")
+        paths[label.replace("_", " ")] = Path(value)
+    return paths
 
 
 def cmd_conditions(args: argparse.Namespace) -> int:
     from engine.analyses.conditions import condition_result, read_region, write_condition
 
-    regions = {label: read_region(path) for label, path in labelled_regions(args.region).items()}
+    regions = {label: read_region(path) for label, path in labelled_paths(args.region).items()}
     healthy, retrained = (label.replace("_", " ") if label else None for label in (args.healthy, args.retrained))
     for flag, label in (("--healthy", healthy), ("--retrained", retrained)):
         if label is not None and label not in regions:
@@ -463,6 +469,12 @@ def command_line() -> CommandLine:
     tr.add_argument(
         "--profile",
         help="JSON muscle profile: train on this patient's muscles (a retrained condition); healthy by default",
+    )
+    tr.add_argument(
+        "--validation-profile",
+        action="append",
+        help="LABEL=PROFILE.json (repeatable): a muscle profile the validation runs (--validate-every), the best "
+        "mean success over them selects the networks; the training's own profile by default",
     )
     add_flags(tr, RewardConfig)
     add_flags(tr, EnvConfig, only=TRAIN_TASK_FLAGS)

@@ -12,6 +12,10 @@
 #   dense-CONDITION    the retrained controller's dense 10,000-trial region (seed 0) on its muscles into
 #                      trained/conditions/CONDITION/dense, and its page over trained/method1/reference (the
 #                      healthy 10,000-trial region, sampled the same way) in dense/page
+#   free-dense-CONDITION
+#                      the free-pelvis retrained controller's dense region (left_weak30, left_paralysed,
+#                      healthy_per_side) into trained/conditions/CONDITION/free_pelvis/dense, and for the two
+#                      left conditions its page over the free-pelvis healthy dense one in free_pelvis/dense/page
 #   adaptive-dense     the conditioned controller's dense region on every condition's muscles, into
 #                      ADAPTIVE/conditions/CONDITION/dense, and each condition's dense page again with it
 #   seed1              method 1 again with seed 1 (the seed floor), and its healthy region
@@ -137,6 +141,18 @@ free_page() {  # free_page CONDITION (left_weak30 or left_paralysed)
     echo "page $dir/free_pelvis/page"
 }
 
+free_dense_page() {  # free_dense_page CONDITION (left_weak30 or left_paralysed)
+    local dir=trained/conditions/$1/free_pelvis/dense label="healthy, free pelvis"
+    local healthy=trained/conditions/healthy_per_side/free_pelvis/dense/region.json
+    for needed in "$healthy" "$dir/region.json"; do
+        [ -f "$needed" ] || { echo "free dense page $1: no $needed yet" >&2; return 0; }
+    done
+    balance conditions --region "$label=$healthy" --healthy "$label" \
+        --region "retrained, free pelvis=$dir/region.json" --retrained "retrained, free pelvis" \
+        --title "${TITLES[$1]}, free pelvis, 10,000 trials" --out "$dir/page" --json > /dev/null
+    echo "page $dir/page"
+}
+
 for job in "$@"; do
     case $job in
         seed1)
@@ -184,6 +200,11 @@ for job in "$@"; do
             c=${job#dense-}
             region "trained/conditions/$c" "trained/conditions/$c/dense" "trained/conditions/$c/profile.json" 10000
             dense_page "$c" ;;
+        free-dense-left_weak30 | free-dense-left_paralysed | free-dense-healthy_per_side)
+            c=${job#free-dense-}
+            dir=trained/conditions/$c/free_pelvis
+            region "$dir" "$dir/dense" "trained/conditions/$c/profile.json" 10000
+            [ "$c" = healthy_per_side ] || free_dense_page "$c" ;;
         adaptive-dense)
             for c in "${CONDITIONS[@]}"; do
                 region "$ADAPTIVE" "$ADAPTIVE/conditions/$c/dense" "trained/conditions/$c/profile.json" 10000

@@ -56,6 +56,13 @@ class TrainConfig:
     """Iterations between checkpoints."""
     best_window: Annotated[int, Ge(1)] = 20
     """Iterations over which the success fraction that selects the best networks is averaged."""
+    validate_every: Annotated[int, Interval(ge=0, le=10**5)] = 0
+    """Iterations between validations of the deterministic policy on held-out method-2 test states
+    (engine.learn.validation), which then select the best networks; 0: the training success window does."""
+    validation_trials: Annotated[int, Interval(ge=1, le=10**5)] = 200
+    """Method-2 test states a validation runs on each validation profile."""
+    validation_seed: Annotated[int, Interval(ge=1, le=SEED_MAX)] = 1
+    """Seed of the validation states; never 0, the seed of `balance evaluate` and of the shipped regions."""
     init_std: Annotated[float | None, Interval(gt=0, le=2)] = None
     """With init_from: the policy's action SD (scaled targets) to restart from; None keeps the loaded
     controller's own. A fine-tune that must find a new way to stand needs a fresh run's exploration."""

@@ -25,6 +25,7 @@ from engine.learn.controller import dataclass_from_dict, env_config_from_dict, l
 from engine.learn.mcn_training import CoordinationBuffer, tracking_error, train_mcn
 from engine.learn.ppo import ActorCritic, PPOConfig, RunningNorm, gae_advantages, ppo_update
 from engine.learn.sampler import SUCCESS, RolloutRequest, Sampler, rollout_worker_args, start_sampler
+from engine.learn.validation import ValidationSet, Validator
 from engine.learn.widen import widen_actor_critic, widen_norm
 from engine.model.constants import physics_hz
 from engine.provenance import git_commit
@@ -35,6 +36,7 @@ from engine.sim.profiles import PROFILE_FEATURES, MuscleProfile, ProfileDistribu
 CHECKPOINT_FILE = "checkpoint.pt"
 CURVE_FILE = "curve.csv"
 STOP_FILE = "STOP"
+CANDIDATE_DIR = "candidate"  # the networks under validation
 CHECKPOINT_TUPLES = 20_000  # MCN tuples kept in a checkpoint (the buffer refills within a few iterations)
 
 
@@ -45,6 +47,8 @@ class TrainState:
     wall_s: float = 0.0
     phase: int = 1
     best_success: float = -1.0
+    best_validation: float = -1.0  # mean validation success of the kept networks (with validate_every)
+    best_validation_iteration: int = 0
     curve: list[dict] = field(default_factory=list)
     commits: list[str] = field(default_factory=list)  # code version of each run (the first, then resumes)
 
@@ -60,10 +64,12 @@ class Trainer:
         log=print,
         profile: MuscleProfile | None = None,
         profiles: ProfileDistribution | None = None,
+        validation_profiles: tuple[tuple[str, MuscleProfile], ...] = (),
     ):
         """profile: one patient's muscles to train on (a condition of the paper's section 3); healthy by
         default. Not with config.patient_profiles, which draws a patient for every episode from `profiles`
-        (ProfileDistribution() by default)."""
+        (ProfileDistribution() by default). validation_profiles: (label, profile) pairs that the validation
+        (config.validate_every) runs; by default the training's own profile (healthy with patient_profiles)."""
         if profile is not None and config.patient_profiles:
             raise ValueError("a fixed profile and patient_profiles exclude each other")
         if profiles is not None and not config.patient_profiles:
@@ -71,6 +77,14 @@ class Trainer:
         self.profiles = (profiles or ProfileDistribution()) if config.patient_profiles else None
         self.out, self.config, self.log = out, config, log
         self.profile = None if profile is None or profile.is_healthy() else profile
+        if validation_profiles and not config.validate_every:
+            raise ValueError("validation profiles are run only with validate_every")
+        self.validation = ValidationSet(
+            config.validation_trials,
+            config.validation_seed,
+            validation_profiles or (("training profile" if self.profile else "healthy", profile or MuscleProfile()),),
+        )
+        self.validator: Validator | None = None
         self.ppo = ppo or PPOConfig()
         self.base_env_config = env_config or EnvConfig()
         if config.patient_profiles:  # one side may be weaker: each side gets its own targets
@@ -132,6 +146,7 @@ class Trainer:
             "buffer": self.buffer.latest(CHECKPOINT_TUPLES),
             "profile": self.profile.model_dump() if self.profile else None,
             "profile_distribution": asdict(self.profiles) if self.profiles else None,
+            "validation_profiles": [(label, p.model_dump()) for label, p in self.validation.profiles],
         }
         tmp = self.out / (CHECKPOINT_FILE + ".tmp")
         torch.save(payload, tmp)
@@ -152,6 +167,9 @@ class Trainer:
             log=log,
             profile=MuscleProfile(**saved["profile"]) if saved.get("profile") else None,
             profiles=dataclass_from_dict(ProfileDistribution, d) if (d := saved.get("profile_distribution")) else None,
+            validation_profiles=tuple((label, MuscleProfile(**p)) for label, p in saved.get("validation_profiles", []))
+            if config.validate_every
+            else (),
         )
         trainer.model.load_state_dict(saved["model"])
         trainer.optimiser.load_state_dict(saved["optimiser"])
@@ -222,6 +240,8 @@ class Trainer:
         elif fresh and self.config.method == 2:
             self.state.phase = 2
         self._start_pool()
+        if self.config.validate_every:
+            self.validator = Validator(self.validation, self.config.workers)
         try:
             if fresh and self.init_from is None:
                 self.pretrain_mcn()
@@ -237,6 +257,8 @@ class Trainer:
             self.save_checkpoint()
             if self.pool is not None:
                 self.pool.close()
+            if self.validator is not None:
+                self.validator.close()
         return self.state
 
     def check_mcn(self, steps: int = 16) -> None:
@@ -380,19 +402,45 @@ class Trainer:
         if (best / "controller.pt").exists():
             self.load_networks(best)
         self.state.phase = 2
-        self.state.best_success = -1.0
+        self.state.best_success = self.state.best_validation = -1.0
         self.log(f"curriculum: method 2 from the best method-1 networks at iteration {self.state.iteration}")
         self._start_pool()
 
     def _maybe_keep_best(self) -> None:
+        """Keep the networks of the best training success window, or with validation the best validated."""
         s, c = self.state, self.config
+        if self.validator is not None:
+            self._validate()
         window = [r for r in s.curve[-c.best_window :] if r["phase"] == s.phase and r["episodes"] > 0]
         if len(window) < min(c.best_window, 5):
             return
         success = float(np.average([r["success_fraction"] for r in window], weights=[r["episodes"] for r in window]))
         if success > s.best_success:
             s.best_success = success
+            if self.validator is None:
+                save_controller(self.out / "best", self.env_config(), self.ppo, self.model, self.norm, self.mcn)
+
+    def _validate(self) -> None:
+        """Every validate_every iterations: the current networks on the validation set, kept if best."""
+        s = self.state
+        if s.iteration % self.config.validate_every:
+            return
+        assert self.validator is not None
+        candidate = self.out / CANDIDATE_DIR
+        save_controller(candidate, self.env_config(), self.ppo, self.model, self.norm, self.mcn)
+        start = time.perf_counter()
+        success = self.validator.success(candidate)
+        s.curve[-1].update({f"validation_{label}": value for label, value in success.items()})
+        s.curve[-1]["validation_s"] = time.perf_counter() - start
+        kept = success["mean"] > s.best_validation
+        if kept:
+            s.best_validation, s.best_validation_iteration = success["mean"], s.iteration
             save_controller(self.out / "best", self.env_config(), self.ppo, self.model, self.norm, self.mcn)
+        each = ", ".join(f"{label} {value:.3f}" for label, value in success.items() if label != "mean")
+        self.log(
+            f"validation at {s.iteration}: {success['mean']:.3f} ({each}) in {s.curve[-1]['validation_s']:.0f} s"
+            + (" - kept" if kept else f"; best {s.best_validation:.3f} at {s.best_validation_iteration}")
+        )
 
     def _write_curve(self) -> None:
         if not self.state.curve:
@@ -416,6 +464,16 @@ class Trainer:
             "physics_steps": s.transitions * round(physics_hz() / self.base_env_config.control_hz),
             "wall_time_s": round(s.wall_s, 1),
             "best_training_success": s.best_success,
+            "validation": {
+                "every": self.config.validate_every,
+                "trials": self.validation.trials,
+                "seed": self.validation.seed,
+                "profiles": [label for label, _ in self.validation.profiles],
+                "best_mean_success": s.best_validation,
+                "best_iteration": s.best_validation_iteration,
+            }
+            if self.config.validate_every
+            else None,
             "train_config": asdict(self.config),
             "ppo_config": asdict(self.ppo),
             "env_config": asdict(self.env_config()),
@@ -466,6 +524,7 @@ def train(
     env_config: EnvConfig | None = None,
     profile: MuscleProfile | None = None,
     profiles: ProfileDistribution | None = None,
+    validation_profiles: tuple[tuple[str, MuscleProfile], ...] = (),
 ) -> dict:
     """Train (or resume, with the checkpoint's task and profiles) into `out` on `profile`'s muscles (healthy
     by default) or, with config.patient_profiles, over `profiles`; save the final networks as the controller,
@@ -474,7 +533,14 @@ def train(
         trainer = Trainer.resume(out, config.iterations, log)
     else:
         trainer = Trainer(
-            out, config, env_config=env_config, init_from=init_from, log=log, profile=profile, profiles=profiles
+            out,
+            config,
+            env_config=env_config,
+            init_from=init_from,
+            log=log,
+            profile=profile,
+            profiles=profiles,
+            validation_profiles=validation_profiles,
         )
     trainer.run()
     if trainer.state.curve:

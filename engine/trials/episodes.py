@@ -400,6 +400,69 @@ class LocalPool:
             self._pool = None
 
 
+_WARM: dict = {}
+
+
+def _init_warm_worker(ended: Synchronized) -> None:
+    die_with_parent()
+    single_thread_torch()
+    _WARM["ended"] = ended
+
+
+def _run_in_warm_worker(job: tuple[int, str, MuscleParameters | None], chunk: TrialChunk) -> TrialBatch:
+    number, spec, muscles = job
+    if _WARM.get("job") != number:  # the first chunk of a new open(): load what it names
+        _WARM.update(job=number, controller=load_controller(spec), muscles=muscles)
+    counter = _WARM["ended"]
+
+    def ended(k: int) -> None:
+        with counter.get_lock():
+            counter.value += k
+
+    return chunk.run(_WARM["controller"], _WARM["muscles"], ended)
+
+
+class WarmPool:
+    """`workers` spawned processes that outlive the runners using them: each `open` names a controller and
+    profile, which every worker loads with its first chunk. For a caller that runs short batches of trials
+    often (a training validating its networks), which would otherwise pay a process start each time.
+
+    `close` leaves the processes up (a TrialRunner closes its back end on exit); `shutdown` ends them."""
+
+    def __init__(self, workers: int = 2) -> None:
+        self.width = workers
+        self._pool = None
+        self._ended: Synchronized | None = None
+        self._job: tuple[int, str, MuscleParameters | None] | None = None
+        self._opened = 0
+
+    def open(self, spec: str, controller: Controller, muscles: MuscleParameters | None) -> None:
+        if self._pool is None:
+            context = mp.get_context("spawn")
+            self._ended = context.Value("q", 0)
+            self._pool = context.Pool(self.width, _init_warm_worker, (self._ended,))
+        self._opened += 1  # a new number even for the same path: the controller there may have been rewritten
+        self._job = (self._opened, spec, muscles)
+
+    def map(self, chunks: list[TrialChunk], ended: Callable[[int], None]) -> list[TrialBatch]:
+        assert self._pool is not None and self._ended is not None and self._job is not None, "open() first"
+        self._ended.value = 0
+        pending = self._pool.starmap_async(_run_in_warm_worker, [(self._job, c) for c in chunks], chunksize=1)
+        while not pending.ready():
+            pending.wait(PROGRESS_POLL_S)
+            ended(self._ended.value)
+        return pending.get()
+
+    def close(self) -> None:
+        self._job = None
+
+    def shutdown(self) -> None:
+        if self._pool is not None:
+            self._pool.terminate()
+            self._pool.join()
+            self._pool = None
+
+
 def default_backend(workers: int) -> TrialBackend:
     """The Ray cluster made current by `engine.cluster.use_cluster`, else `workers` local processes."""
     from engine.cluster import current_cluster

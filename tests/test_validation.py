@@ -1,0 +1,127 @@
+"""Validation selects a training's networks: held-out trials through processes kept warm between calls."""
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from engine.learn.ppo import PPOConfig
+from engine.learn.train import CANDIDATE_DIR, TrainConfig, Trainer
+from engine.learn.validation import ValidationSet, Validator
+from engine.region.run import REST_EXIT_S
+from engine.sim.profiles import MuscleProfile
+from engine.trials.episodes import run_trials_parallel
+
+ROOT = Path(__file__).parents[1]
+PARALYSED = MuscleProfile.model_validate_json((ROOT / "trained/conditions/left_paralysed/profile.json").read_text())
+
+
+def direct_success(controller: Path, validation: ValidationSet, profile: MuscleProfile) -> float:
+    batch = run_trials_parallel(
+        str(controller),
+        validation.initial_states(),
+        workers=1,
+        muscles=profile.patient_muscles(),
+        seed=validation.seed,
+        rest_exit_s=REST_EXIT_S,
+    )
+    return float(np.mean(batch.success))
+
+
+def test_validator_matches_direct_trials_and_reloads_a_rewritten_controller(tmp_path):
+    validation = ValidationSet(8, 1, (("healthy", MuscleProfile()), ("left paralysed", PARALYSED)))
+    candidate = tmp_path / "candidate"
+    candidate.mkdir()
+    validator = Validator(validation, workers=2)
+    try:
+        results = {}
+        for name in ("method1", "adaptive"):  # the same path, rewritten: the warm workers must load it again
+            shutil.copy(ROOT / "trained" / name / "controller.pt", candidate / "controller.pt")
+            results[name] = validator.success(candidate)
+    finally:
+        validator.close()
+    for name, result in results.items():
+        for label, profile in validation.profiles:
+            assert result[label] == direct_success(ROOT / "trained" / name, validation, profile), (name, label)
+        assert result["mean"] == pytest.approx((result["healthy"] + result["left paralysed"]) / 2)
+    # method 1 recovers 1.8% of the test states with a paralysed left side, trained/adaptive 55.3%
+    assert results["method1"]["left paralysed"] < results["method1"]["healthy"]
+    assert results["adaptive"]["left paralysed"] > 0  # the conditioned controller stands on one leg
+
+
+@pytest.fixture(scope="module")
+def validated_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("validated")
+    config = TrainConfig(
+        iterations=2,
+        workers=2,
+        envs_per_worker=4,
+        mcn_pretrain_transitions=256,
+        mcn_pretrain_steps=20,
+        checkpoint_every=1,
+        validate_every=1,
+        validation_trials=4,
+        validation_seed=3,
+    )
+    profiles = (("healthy", MuscleProfile()), ("left paralysed", PARALYSED))
+    ppo = PPOConfig(transitions_per_iteration=64, epochs=2, minibatch_size=32)
+    trainer = Trainer(out, config, ppo, log=lambda *_: None, validation_profiles=profiles)
+    trainer.run()
+    return out, trainer
+
+
+def test_training_validates_every_iteration_and_keeps_the_best(validated_run):
+    out, trainer = validated_run
+    rows = trainer.state.curve
+    assert all({"validation_healthy", "validation_left paralysed", "validation_mean"} <= set(r) for r in rows)
+    means = [r["validation_mean"] for r in rows]
+    best = int(np.argmax(means))  # the first of equal ones: a later one is kept only if strictly better
+    assert trainer.state.best_validation == means[best]
+    assert trainer.state.best_validation_iteration == rows[best]["iteration"]
+    assert (out / "best" / "controller.pt").exists() and (out / CANDIDATE_DIR / "controller.pt").exists()
+    meta = trainer.write_metadata()
+    assert meta["validation"] == {
+        "every": 1,
+        "trials": 4,
+        "seed": 3,
+        "profiles": ["healthy", "left paralysed"],
+        "best_mean_success": means[best],
+        "best_iteration": rows[best]["iteration"],
+    }
+
+
+def test_resume_keeps_the_validation_profiles(validated_run):
+    out, trainer = validated_run
+    resumed = Trainer.resume(out, iterations=3, log=lambda *_: None)
+    assert resumed.validation == trainer.validation
+    assert resumed.state.best_validation == trainer.state.best_validation
+
+
+def test_validation_profiles_need_validation():
+    with pytest.raises(ValueError, match="validate_every"):
+        Trainer(Path("unused"), TrainConfig(), validation_profiles=(("healthy", MuscleProfile()),))
+
+
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (["--validation-profile", "x=trained/conditions/weak30/profile.json"], "needs --validate-every above 0"),
+        (["--validate-every", "-1"], "--validate-every"),
+        (["--validate-every", "5", "--validation-seed", "0"], "--validation-seed"),
+        (["--validate-every", "5", "--validation-profile", "no-label"], "expects LABEL=PROFILE.json"),
+        (["--validate-every", "5", "--validation-profile", "x=missing.json"], "--validation-profile missing.json"),
+    ],
+)
+def test_train_cli_rejects_bad_validation_flags(tmp_path, flags, message):
+    run = subprocess.run(
+        [sys.executable, "-m", "engine.cli", "train", "--method", "1", "--out", str(tmp_path / "run"), *flags],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert run.returncode != 0
+    assert message in run.stderr
+    assert not (tmp_path / "run").exists()

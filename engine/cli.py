@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from engine.learn.config import TrainConfig
+from engine.learn.config import PPOConfig, TrainConfig
 from engine.options import add_flags, float_range, from_flags, int_range
 from engine.sim.config import EnvConfig
 from engine.sim.profiles import ProfileDistribution
@@ -21,6 +21,18 @@ from engine.sim.rewards import RewardConfig
 
 TRAIN_TASK_FLAGS = ("pelvis_joint", "kp", "kv", "symmetric_action", "target_smoothing_s")
 """The EnvConfig fields `balance train` takes as flags (with every RewardConfig field)."""
+TRAIN_PPO_FLAGS = (
+    "gamma",
+    "gae_lambda",
+    "learning_rate",
+    "minibatch_size",
+    "transitions_per_iteration",
+    "epochs",
+    "clip",
+    "entropy_coef",
+)
+"""The PPOConfig fields `balance train` takes as flags: the network's shape and action scaling stay fixed, so
+that `--init-from` can load any shipped controller."""
 
 
 def _print(payload: object, as_json: bool) -> None:
@@ -166,6 +178,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         config,
         resume=args.resume,
         init_from=init_from,
+        ppo=from_flags(PPOConfig, args, only=TRAIN_PPO_FLAGS),
         env_config=env_config,
         profile=profile,
         profiles=profiles if config.patient_profiles else None,
@@ -478,6 +491,7 @@ def command_line() -> CommandLine:
     )
     add_flags(tr, RewardConfig)
     add_flags(tr, EnvConfig, only=TRAIN_TASK_FLAGS)
+    add_flags(tr, PPOConfig, only=TRAIN_PPO_FLAGS)
     add_flags(tr, ProfileDistribution)
     ray_option(tr, "rollout workers (as Ray actors, --workers of them)", tasks=False)
     tr.add_argument("--json", action="store_true", help=JSON_HELP)

@@ -109,6 +109,11 @@ def test_train_flags_come_from_the_train_config():
     assert bad.returncode == 2 and "--p-side-at-min must be a finite number in [0.0, 1.0], got 1.5" in bad.stderr
     lonely = _balance("train", "--method", "1", "--out", "unused", "--side-min", "0.2")
     assert lonely.returncode == 2 and "need --patient-profiles true" in lonely.stderr
+    # PPO's hyper-parameters, but not the network's shape (--init-from must load any shipped controller).
+    assert "--learning-rate FLOAT Adam step size for both networks. In (0, 1]; default 0.0001." in help_text
+    assert "--hidden" not in help_text and "--action-scale" not in help_text
+    bad = _balance("train", "--method", "1", "--out", "unused", "--epochs", "0")
+    assert bad.returncode == 2 and "--epochs must be an integer in [1, 1000], got 0" in bad.stderr
 
 
 def test_flags_parse_into_the_config_with_its_defaults():

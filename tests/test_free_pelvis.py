@@ -145,19 +145,22 @@ def test_the_baseline_on_the_free_pelvis_stays_in_the_sagittal_plane_and_moves_a
     assert position < 5e-4 and velocity < 5e-3
 
 
-def test_a_free_controller_trains_and_evaluates_from_the_command_line_on_a_one_sided_patient(tmp_path):
+def test_a_free_controller_trains_with_ppo_flags_and_evaluates_from_the_command_line_on_a_one_sided_patient(tmp_path):
     profile = tmp_path / "left0.json"
     profile.write_text(json.dumps({"side_strength": {"l": 0.0}}))
     out = tmp_path / "free"
     tiny = ("--iterations", "1", "--workers", "1", "--envs-per-worker", "32", "--mcn-pretrain-transitions", "64")
-    tiny += ("--mcn-pretrain-steps", "5", "--mcn-steps-per-iteration", "2")
+    tiny += ("--mcn-pretrain-steps", "5", "--mcn-steps-per-iteration", "2", "--learning-rate", "3e-5", "--epochs", "3")
     task = ("--pelvis-joint", "free", "--symmetric-action", "false", "--profile", str(profile))
     trained = _balance("train", "--method", "1", *tiny, *task, "--out", str(out), "--json")
     assert trained.returncode == 0, trained.stderr
     controller = load_controller(out)
     assert controller.env_config.pelvis_joint == "free" and not controller.env_config.symmetric_action
-    assert json.loads((out / "metadata.json").read_text())["env_config"]["pelvis_joint"] == "free"
-    assert Trainer.resume(out, log=lambda *_: None).base_env_config.pelvis_joint == "free"
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["env_config"]["pelvis_joint"] == "free"
+    assert (meta["ppo_config"]["learning_rate"], meta["ppo_config"]["epochs"]) == (3e-5, 3)
+    resumed = Trainer.resume(out, log=lambda *_: None)
+    assert resumed.base_env_config.pelvis_joint == "free" and resumed.ppo.learning_rate == 3e-5
 
     evaluated = _balance(
         "evaluate", "--controller", str(out), "--trials", "4", "--workers", "1", "--profile", str(profile), "--json"

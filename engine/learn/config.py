@@ -1,5 +1,5 @@
-"""The training run's settings, apart from the trainer (which imports torch): the service reads their
-defaults, ranges and descriptions for its API, and `balance train` makes its flags of them."""
+"""The training run's settings and PPO's, apart from the trainer (which imports torch): the service reads
+their defaults, ranges and descriptions for its API, and `balance train` makes its flags of them."""
 
 from __future__ import annotations
 
@@ -74,3 +74,37 @@ class TrainConfig:
         return method_distribution(
             self.method, phase, self.angle_mean, self.angle_sd, self.velocity_sd, self.velocity_slope
         )
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO hyper-parameters; defaults from the paper's Table 1 where it states them."""
+
+    gamma: Annotated[float, Interval(gt=0, le=1)] = 0.99
+    """Discount factor."""
+    gae_lambda: Annotated[float, Interval(ge=0, le=1)] = 0.95
+    """GAE lambda (not stated in the paper)."""
+    learning_rate: Annotated[float, Interval(gt=0, le=1)] = 1e-4
+    """Adam step size for both networks."""
+    minibatch_size: Annotated[int, Interval(ge=1, le=10**6)] = 128
+    """Transitions per gradient step."""
+    transitions_per_iteration: Annotated[int, Interval(ge=1, le=10**7)] = 2048
+    """Policy transitions collected per iteration, over all environments."""
+    epochs: Annotated[int, Interval(ge=1, le=1000)] = 10
+    """Passes over each iteration's batch."""
+    clip: Annotated[float, Interval(gt=0, le=1)] = 0.2
+    """PPO probability-ratio clip."""
+    value_coef: float = 0.5
+    """Weight of the value loss."""
+    entropy_coef: Annotated[float, Ge(0)] = 0.0
+    """Weight of the entropy bonus."""
+    max_grad_norm: float = 0.5
+    """Gradient-norm clip."""
+    hidden: tuple[int, ...] = (256, 256)
+    """Hidden layer widths of the policy and of the value network."""
+    initial_std: float = 0.5
+    """Initial policy SD, in units of the action scale."""
+    action_scale: float = 0.3
+    """Radians of target-angle offset per unit action."""
+    reward_scale: float = 0.1
+    """Multiplier on the environment's reward before it enters the returns."""

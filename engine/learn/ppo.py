@@ -13,45 +13,11 @@ iteration, 10 epochs, clip 0.2, 2x256 policy). Choices the paper leaves open, ma
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import torch
 from torch import nn
 
-
-@dataclass(frozen=True)
-class PPOConfig:
-    """PPO hyper-parameters; defaults from the paper's Table 1 where it states them."""
-
-    gamma: float = 0.99
-    """Discount factor."""
-    gae_lambda: float = 0.95
-    """GAE lambda (not stated in the paper)."""
-    learning_rate: float = 1e-4
-    """Adam step size for both networks."""
-    minibatch_size: int = 128
-    """Transitions per gradient step."""
-    transitions_per_iteration: int = 2048
-    """Policy transitions collected per iteration, over all environments."""
-    epochs: int = 10
-    """Passes over each iteration's batch."""
-    clip: float = 0.2
-    """PPO probability-ratio clip."""
-    value_coef: float = 0.5
-    """Weight of the value loss."""
-    entropy_coef: float = 0.0
-    """Weight of the entropy bonus."""
-    max_grad_norm: float = 0.5
-    """Gradient-norm clip."""
-    hidden: tuple[int, ...] = (256, 256)
-    """Hidden layer widths of the policy and of the value network."""
-    initial_std: float = 0.5
-    """Initial policy SD, in units of the action scale."""
-    action_scale: float = 0.3
-    """Radians of target-angle offset per unit action."""
-    reward_scale: float = 0.1
-    """Multiplier on the environment's reward before it enters the returns."""
+from engine.learn.config import PPOConfig
 
 
 def _mlp(n_in: int, hidden: tuple[int, ...], n_out: int, out_gain: float) -> nn.Sequential:

@@ -525,6 +525,7 @@ def train(
     profile: MuscleProfile | None = None,
     profiles: ProfileDistribution | None = None,
     validation_profiles: tuple[tuple[str, MuscleProfile], ...] = (),
+    ppo: PPOConfig | None = None,
 ) -> dict:
     """Train (or resume, with the checkpoint's task and profiles) into `out` on `profile`'s muscles (healthy
     by default) or, with config.patient_profiles, over `profiles`; save the final networks as the controller,
@@ -535,6 +536,7 @@ def train(
         trainer = Trainer(
             out,
             config,
+            ppo,
             env_config=env_config,
             init_from=init_from,
             log=log,

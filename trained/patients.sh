@@ -19,6 +19,7 @@
 #   adaptive-dense     the conditioned controller's dense region on every condition's muscles, into
 #                      ADAPTIVE/conditions/CONDITION/dense, and each condition's dense page again with it
 #   seed1              method 1 again with seed 1 (the seed floor), and its healthy region
+#   seed-page          trained/experiments/method1_seed1/page: its region over trained/method1's (the seed floor)
 #   no_xcom, no_upright
 #                      method 1 without the XcoM or the upright reward term (the paper's ablations), and region
 #   adaptive-regions   the conditioned controller's 1000-trial region on every condition's muscles, into
@@ -175,6 +176,13 @@ for job in "$@"; do
             for dir in trained/adaptive trained/experiments/{method1_seed1,ablation_no_xcom,ablation_no_upright}; do
                 evaluation "$dir" "$HEALTHY"
             done ;;
+        seed-page)
+            balance conditions --region "method 1, seed 0=trained/method1/profiles/healthy/region.json" \
+                --region "method 1, seed 1=trained/experiments/method1_seed1/region/region.json" \
+                --healthy "method 1, seed 0" --retrained "method 1, seed 1" \
+                --title "Method 1 trained twice, differing only in seed (the seed floor)" \
+                --out trained/experiments/method1_seed1/page --json > /dev/null
+            echo "page trained/experiments/method1_seed1/page" ;;
         ablation-page)
             balance conditions --region "full reward=trained/method1/profiles/healthy/region.json" \
                 --region "no upright term=trained/experiments/ablation_no_upright/region/region.json" \

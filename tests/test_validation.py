@@ -47,6 +47,7 @@ def test_validator_matches_direct_trials_and_reloads_a_rewritten_controller(tmp_
         for label, profile in validation.profiles:
             assert result[label] == direct_success(ROOT / "trained" / name, validation, profile), (name, label)
         assert result["mean"] == pytest.approx((result["healthy"] + result["left paralysed"]) / 2)
+        assert result["worst"] == min(result["healthy"], result["left paralysed"])
     # method 1 recovers 1.8% of the test states with a paralysed left side, trained/adaptive 55.3%
     assert results["method1"]["left paralysed"] < results["method1"]["healthy"]
     assert results["adaptive"]["left paralysed"] > 0  # the conditioned controller stands on one leg
@@ -65,6 +66,7 @@ def validated_run(tmp_path_factory):
         validate_every=1,
         validation_trials=4,
         validation_seed=3,
+        validation_score="worst",
     )
     profiles = (("healthy", MuscleProfile()), ("left paralysed", PARALYSED))
     ppo = PPOConfig(transitions_per_iteration=64, epochs=2, minibatch_size=32)
@@ -76,10 +78,10 @@ def validated_run(tmp_path_factory):
 def test_training_validates_every_iteration_and_keeps_the_best(validated_run):
     out, trainer = validated_run
     rows = trainer.state.curve
-    assert all({"validation_healthy", "validation_left paralysed", "validation_mean"} <= set(r) for r in rows)
-    means = [r["validation_mean"] for r in rows]
-    best = int(np.argmax(means))  # the first of equal ones: a later one is kept only if strictly better
-    assert trainer.state.best_validation == means[best]
+    assert all({"validation_healthy", "validation_left paralysed", "validation_worst"} <= set(r) for r in rows)
+    scores = [r["validation_worst"] for r in rows]
+    best = int(np.argmax(scores))  # the first of equal ones: a later one is kept only if strictly better
+    assert trainer.state.best_validation == scores[best]
     assert trainer.state.best_validation_iteration == rows[best]["iteration"]
     assert (out / "best" / "controller.pt").exists() and (out / CANDIDATE_DIR / "controller.pt").exists()
     meta = trainer.write_metadata()
@@ -88,7 +90,8 @@ def test_training_validates_every_iteration_and_keeps_the_best(validated_run):
         "trials": 4,
         "seed": 3,
         "profiles": ["healthy", "left paralysed"],
-        "best_mean_success": means[best],
+        "score": "worst",
+        "best_score": scores[best],
         "best_iteration": rows[best]["iteration"],
     }
 

@@ -4,7 +4,7 @@ their defaults, ranges and descriptions for its API, and `balance train` makes i
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Annotated
+from typing import Annotated, Literal
 
 from annotated_types import Ge, Gt, Interval
 
@@ -63,6 +63,9 @@ class TrainConfig:
     """Method-2 test states a validation runs on each validation profile."""
     validation_seed: Annotated[int, Interval(ge=1, le=SEED_MAX)] = 1
     """Seed of the validation states; never 0, the seed of `balance evaluate` and of the shipped regions."""
+    validation_score: Literal["mean", "worst"] = "mean"
+    """What the validation keeps the best of over its profiles: their mean success, or the worst profile's
+    (for a controller that must hold up on every profile)."""
     init_std: Annotated[float | None, Interval(gt=0, le=2)] = None
     """With init_from: the policy's action SD (scaled targets) to restart from; None keeps the loaded
     controller's own. A fine-tune that must find a new way to stand needs a fresh run's exploration."""

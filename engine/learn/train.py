@@ -47,7 +47,7 @@ class TrainState:
     wall_s: float = 0.0
     phase: int = 1
     best_success: float = -1.0
-    best_validation: float = -1.0  # mean validation success of the kept networks (with validate_every)
+    best_validation: float = -1.0  # validation score of the kept networks (with validate_every)
     best_validation_iteration: int = 0
     curve: list[dict] = field(default_factory=list)
     commits: list[str] = field(default_factory=list)  # code version of each run (the first, then resumes)
@@ -432,13 +432,15 @@ class Trainer:
         success = self.validator.success(candidate)
         s.curve[-1].update({f"validation_{label}": value for label, value in success.items()})
         s.curve[-1]["validation_s"] = time.perf_counter() - start
-        kept = success["mean"] > s.best_validation
+        score = success[self.config.validation_score]
+        kept = score > s.best_validation
         if kept:
-            s.best_validation, s.best_validation_iteration = success["mean"], s.iteration
+            s.best_validation, s.best_validation_iteration = score, s.iteration
             save_controller(self.out / "best", self.env_config(), self.ppo, self.model, self.norm, self.mcn)
-        each = ", ".join(f"{label} {value:.3f}" for label, value in success.items() if label != "mean")
+        each = ", ".join(f"{label} {value:.3f}" for label, value in success.items() if label not in ("mean", "worst"))
         self.log(
-            f"validation at {s.iteration}: {success['mean']:.3f} ({each}) in {s.curve[-1]['validation_s']:.0f} s"
+            f"validation at {s.iteration}: {self.config.validation_score} {score:.3f} ({each}) in "
+            f"{s.curve[-1]['validation_s']:.0f} s"
             + (" - kept" if kept else f"; best {s.best_validation:.3f} at {s.best_validation_iteration}")
         )
 
@@ -469,7 +471,8 @@ class Trainer:
                 "trials": self.validation.trials,
                 "seed": self.validation.seed,
                 "profiles": [label for label, _ in self.validation.profiles],
-                "best_mean_success": s.best_validation,
+                "score": self.config.validation_score,
+                "best_score": s.best_validation,
                 "best_iteration": s.best_validation_iteration,
             }
             if self.config.validate_every

@@ -5,7 +5,7 @@ test success (deterministic policy, method-2 test states) can part: method 3's s
 training success while its deterministic policy lost the recoveries from the largest forward leans. With
 validation on, every few iterations the current networks run `trials` method-2 test states drawn with
 `seed` (the evaluation's seed is 0: keep them apart) on each validation profile, as `balance region` runs
-them, and the networks with the best mean success are kept.
+them, and the networks with the best mean (or worst-profile) success are kept.
 """
 
 from __future__ import annotations
@@ -44,14 +44,15 @@ class Validator:
         self._initial = validation.initial_states()
 
     def success(self, controller: Path) -> dict[str, float]:
-        """Success fraction on each profile, by label, and their mean under "mean"."""
+        """Success fraction on each profile, by label; their mean under "mean", their minimum under "worst"."""
         result = {}
         for label, profile in self.validation.profiles:
             muscles = None if profile.is_healthy() else profile.muscles()
             with TrialRunner(str(controller), muscles=muscles, rest_exit_s=REST_EXIT_S, backend=self.pool) as runner:
                 batch = runner.run(self._initial, seed=self.validation.seed)
             result[label] = float(np.mean(batch.success))
-        result["mean"] = float(np.mean(list(result.values())))
+        each = list(result.values())
+        result["mean"], result["worst"] = float(np.mean(each)), float(np.min(each))
         return result
 
     def close(self) -> None:

@@ -194,8 +194,11 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
+    from engine.provenance import BUILT_IN_CONTROLLERS
     from engine.trials.evaluate import evaluate
 
+    if args.stochastic and args.controller in BUILT_IN_CONTROLLERS:
+        raise UsageError(f"--stochastic: {args.controller} has no stochastic policy, only a learned controller has")
     report = progress_printer()
     profile = load_profile(args.profile) if args.profile else None
     result = evaluate(
@@ -205,6 +208,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         workers=args.workers,
         muscles=profile.patient_muscles() if profile is not None else None,
         progress=lambda done, total: report(done / total, f"{done}/{total} trials"),
+        stochastic=args.stochastic,
     )
     if profile is not None:
         result["profile"] = profile.model_dump()
@@ -505,6 +509,12 @@ def command_line() -> CommandLine:
         "--profile", help="JSON muscle profile of a subject: the trials run on its muscles; healthy by default"
     )
     ev.add_argument("--workers", type=int_range(1, 64, "--workers"), default=2, help="simulation processes, in [1, 64]")
+    ev.add_argument(
+        "--stochastic",
+        action="store_true",
+        help="a learned controller samples its actions from the policy's Gaussian, as in training (seeded by "
+        "--seed), instead of acting on its mean",
+    )
     ray_option(ev, "trials")
     ev.add_argument("--out", help="also write the JSON here")
     ev.add_argument("--json", action="store_true", help=JSON_HELP)

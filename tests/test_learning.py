@@ -219,6 +219,32 @@ def test_evaluate_cli_on_shipped_controller_reports_documented_fields():
     assert rest["targets"]["tib_ant_max"]["value"] < 0.05
 
 
+def test_stochastic_trials_sample_the_training_policy_reproducibly():
+    from engine.learn.controller import load_controller
+    from engine.trials.episodes import run_trials
+
+    controller = load_controller(ROOT / "trained" / "method1")
+    initial = sample_initial_states(4, 5)
+    mean = run_trials(controller, initial, seed=2)
+    first, again = (run_trials(controller, initial, seed=2, stochastic=True) for _ in range(2))
+    other = run_trials(controller, initial, seed=3, stochastic=True)
+    np.testing.assert_array_equal(first.final_com, again.final_com)
+    # The policy's SD is 0.25 x 0.3 rad on each target: its draws move every trial's end state.
+    assert np.abs(first.final_com - mean.final_com).min() > 1e-6
+    assert np.abs(first.final_com - other.final_com).min() > 1e-6
+    assert controller.noise is None  # sampling copies the controller
+
+
+def test_only_a_learned_controller_evaluates_stochastically():
+    run = subprocess.run(
+        [sys.executable, "-m", "engine.cli", "evaluate", "--controller", "lqr", "--trials", "2", "--stochastic"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert run.returncode == 2 and "--stochastic: lqr has no stochastic policy" in run.stderr
+
+
 def test_sway_amplitude_reads_the_last_window_only():
     from engine.trials.episodes import sway_amplitude
 

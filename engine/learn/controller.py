@@ -9,7 +9,7 @@ stable PD and solves Eq. 7 exactly: the no-learning reference every learned cont
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, fields, is_dataclass
+from dataclasses import asdict, dataclass, fields, is_dataclass, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -70,12 +70,20 @@ class LearnedController:
     mcn: MuscleCoordinationNet
     exact_coordination: bool = False
     """Solve Eq. 7 exactly in place of the MCN: the oracle against which the MCN is judged."""
+    noise: np.random.Generator | None = None
+    """Set by `sampling`: actions are drawn from the policy's Gaussian, as in training, not its mean."""
 
     def targets(self, obs: np.ndarray) -> np.ndarray:
         with torch.inference_mode():
             x = torch.as_tensor(self.norm(obs), dtype=torch.float32)
             action = self.policy.policy(x).numpy().astype(float)
+            if self.noise is not None:
+                action += self.policy.log_std.exp().numpy() * self.noise.standard_normal(action.shape)
         return action_to_targets(action, self.env_config, self.ppo_config)
+
+    def sampling(self, seed: int) -> LearnedController:
+        """This controller with the training's stochastic policy, its draws seeded by `seed`."""
+        return replace(self, noise=np.random.default_rng(seed))
 
     def coordinator(self) -> Coordinator:
         return ExactCoordinator() if self.exact_coordination else NetworkCoordinator(self.mcn)

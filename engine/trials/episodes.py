@@ -14,7 +14,7 @@ from typing import Protocol
 
 import numpy as np
 
-from engine.learn.controller import Controller, load_controller, make_env
+from engine.learn.controller import Controller, LearnedController, load_controller, make_env
 from engine.processes import die_with_parent, single_thread_torch
 from engine.sim.balance_env import SUCCESS_REASONS
 from engine.sim.muscles import MuscleParameters
@@ -144,6 +144,7 @@ def run_trials(
     rest_exit: RestExit | None = None,
     full_history: bool = False,
     on_trials_ended: Callable[[int], None] | None = None,
+    stochastic: bool = False,
 ) -> TrialBatch:
     """Run one episode per row of initial_ankle (K, 2) with the controller on one batched environment.
 
@@ -151,7 +152,13 @@ def run_trials(
     per-step cost of the batch is not spent on a few long trials at the end of each group.
     rest_exit: end trials early at rest (see RestExit); None runs every trial to the end.
     on_trials_ended(k) is called whenever k more trials have ended (progress).
+    stochastic: a learned controller's actions are drawn from its policy's Gaussian (seeded by `seed`), as in
+    training, instead of its mean.
     """
+    if stochastic:
+        if not isinstance(controller, LearnedController):
+            raise ValueError(f"controller: {controller.name} has no stochastic policy, only a learned one has")
+        controller = controller.sampling(seed)
     initial_ankle = np.asarray(initial_ankle, dtype=float).reshape(-1, 2)
     K = len(initial_ankle)
     n = max(1, min(n_envs, K))
@@ -253,6 +260,7 @@ class TrialChunk:
     seed: int
     rest_exit: RestExit | None
     full_history: bool
+    stochastic: bool = False
 
     def run(
         self,
@@ -270,6 +278,7 @@ class TrialChunk:
             self.rest_exit,
             self.full_history,
             on_trials_ended,
+            self.stochastic,
         )
 
 
@@ -281,6 +290,7 @@ def plan_chunks(
     seed: int,
     rest_exit: RestExit | None,
     full_history: bool,
+    stochastic: bool = False,
 ) -> list[TrialChunk]:
     """The trials cut into `chunks` consecutive chunks of equal size (the last may be shorter); each chunk's
     seed is `seed` plus the index of its first trial.
@@ -291,7 +301,9 @@ def plan_chunks(
     K = len(initial_ankle)
     size = max(1, -(-K // max(1, chunks)))
     return [
-        TrialChunk(initial_ankle[i : i + size], n_envs, keep_trajectories, seed + i, rest_exit, full_history)
+        TrialChunk(
+            initial_ankle[i : i + size], n_envs, keep_trajectories, seed + i, rest_exit, full_history, stochastic
+        )
         for i in range(0, K, size)
     ]
 
@@ -531,9 +543,11 @@ class TrialRunner:
         seed: int = 0,
         progress: Callable[[int, int], None] | None = None,
         full_history: bool = False,
+        stochastic: bool = False,
     ) -> TrialBatch:
-        """One trial per row of initial_ankle (K, 2), results in the same order."""
-        return self._run(initial_ankle, keep_trajectories, seed, progress, full_history, self.rest_exit)
+        """One trial per row of initial_ankle (K, 2), results in the same order; `stochastic` as run_trials."""
+        rest_exit = None if stochastic else self.rest_exit  # a sampling policy does not come to rest
+        return self._run(initial_ankle, keep_trajectories, seed, progress, full_history, rest_exit, stochastic)
 
     @property
     def rest_exit(self) -> RestExit | None:
@@ -553,6 +567,7 @@ class TrialRunner:
         progress: Callable[[int, int], None] | None,
         full_history: bool,
         rest_exit: RestExit | None,
+        stochastic: bool = False,
     ) -> TrialBatch:
         initial_ankle = np.asarray(initial_ankle, dtype=float).reshape(-1, 2)
         backend = self._open
@@ -561,7 +576,7 @@ class TrialRunner:
             backend.open(self.spec, self.controller, self.muscles)
         K = len(initial_ankle)
         chunks = plan_chunks(
-            initial_ankle, backend.width, self.n_envs, keep_trajectories, seed, rest_exit, full_history
+            initial_ankle, backend.width, self.n_envs, keep_trajectories, seed, rest_exit, full_history, stochastic
         )
         reported = 0
 

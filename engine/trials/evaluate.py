@@ -133,17 +133,20 @@ def evaluate(
     workers: int = 2,
     muscles: MuscleParameters | None = None,
     progress: Callable[[int, int], None] | None = None,
+    stochastic: bool = False,
 ) -> dict:
     """Evaluate the controller `spec` (a directory or 'baseline') on `trials` method-2 test states;
-    progress(done, total) is called as trials end."""
+    progress(done, total) is called as trials end. stochastic: the learned policy samples its actions, as
+    in training (the shipped figures are of its mean, the deterministic policy)."""
     initial = sample_initial_states(trials, seed)
     with TrialRunner(str(spec), workers, muscles=muscles) as runner:
-        batch = runner.run(initial, seed=seed, progress=progress)
+        batch = runner.run(initial, seed=seed, progress=progress, stochastic=stochastic)
     return {
         "controller": str(spec),
         "controller_sha256": controller_hash(spec),
         "model_sha256": model_hash(runner.controller.env_config.pelvis_joint),
         "seed": seed,
+        "policy": "stochastic" if stochastic else "deterministic",
         "distribution": f"method-2 test: ankle N({REFERENCE_ANKLE_RAD}, 0.1) rad, velocity N(-omega * angle, 0.1)"
         " rad/s",
         **summarise(batch),

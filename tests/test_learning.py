@@ -8,10 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from tiny_training import TINY_PPO, tiny_config
 
 from engine.learn.mcn_training import CoordinationBuffer, mcn_loss, train_mcn
 from engine.learn.ppo import ActorCritic, PPOConfig, RunningNorm, gae_advantages, ppo_losses, ppo_update
-from engine.learn.train import TrainConfig, Trainer
+from engine.learn.train import Trainer
 from engine.model.constants import upright_omega
 from engine.sim.coordination import MCNConfig, MuscleCoordinationNet, NetworkCoordinator
 from engine.sim.rsi import REFERENCE_ANKLE_RAD
@@ -147,18 +148,7 @@ def test_method_two_sampler_has_stated_mean_and_slope():
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
-    config = TrainConfig(
-        iterations=2,
-        workers=2,
-        envs_per_worker=4,
-        mcn_pretrain_transitions=256,
-        mcn_pretrain_steps=20,
-        checkpoint_every=1,
-        best_window=1,
-    )
-    trainer = Trainer(
-        out, config, PPOConfig(transitions_per_iteration=64, epochs=2, minibatch_size=32), log=lambda *_: None
-    )
+    trainer = Trainer(out, tiny_config(best_window=1), TINY_PPO, log=lambda *_: None)
     trainer.run()
     return out, trainer
 

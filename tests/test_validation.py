@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tiny_training import TINY_PPO, tiny_config
 
-from engine.learn.ppo import PPOConfig
 from engine.learn.train import CANDIDATE_DIR, TrainConfig, Trainer
 from engine.learn.validation import ValidationSet, Validator
 from engine.region.run import REST_EXIT_S
@@ -56,21 +56,9 @@ def test_validator_matches_direct_trials_and_reloads_a_rewritten_controller(tmp_
 @pytest.fixture(scope="module")
 def validated_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("validated")
-    config = TrainConfig(
-        iterations=2,
-        workers=2,
-        envs_per_worker=4,
-        mcn_pretrain_transitions=256,
-        mcn_pretrain_steps=20,
-        checkpoint_every=1,
-        validate_every=1,
-        validation_trials=4,
-        validation_seed=3,
-        validation_score="worst",
-    )
+    config = tiny_config(validate_every=1, validation_trials=4, validation_seed=3, validation_score="worst")
     profiles = (("healthy", MuscleProfile()), ("left paralysed", PARALYSED))
-    ppo = PPOConfig(transitions_per_iteration=64, epochs=2, minibatch_size=32)
-    trainer = Trainer(out, config, ppo, log=lambda *_: None, validation_profiles=profiles)
+    trainer = Trainer(out, config, TINY_PPO, log=lambda *_: None, validation_profiles=profiles)
     trainer.run()
     return out, trainer
 

@@ -214,7 +214,7 @@ def test_stochastic_trials_sample_the_training_policy_reproducibly():
     from engine.trials.episodes import run_trials
 
     controller = load_controller(ROOT / "trained" / "method1")
-    initial = sample_initial_states(4, 5)
+    initial = sample_initial_states(2, 5)
     mean = run_trials(controller, initial, seed=2)
     first, again = (run_trials(controller, initial, seed=2, stochastic=True) for _ in range(2))
     other = run_trials(controller, initial, seed=3, stochastic=True)

@@ -3,7 +3,8 @@
 #
 # Usage, from the repository root with the project's environment active:
 #   trained/regenerate.sh [STEP ...]
-# Steps (all by default, in this order): evaluate reference regions adaptive profiles classical report.
+# Steps (all by default, in this order): evaluate stochastic reference regions adaptive profiles classical
+# report. stochastic: evaluation_stochastic.json of method1..3, their policies sampling as in training.
 # CONTROLLERS="method1 lqr" limits the evaluate step to those (default: baseline lqr method1 method2 method3).
 # Each step writes into the controllers' directories (see trained/README.md for what each file is), with the
 # terminal output of regions in region.log and of the report in report.log. Seed 0 everywhere, so that a
@@ -13,7 +14,7 @@ cd "$(dirname "$0")/.."
 
 WORKERS="${WORKERS:-2}"
 steps=("$@")
-[ ${#steps[@]} -eq 0 ] && steps=(evaluate reference regions adaptive profiles classical report)
+[ ${#steps[@]} -eq 0 ] && steps=(evaluate stochastic reference regions adaptive profiles classical report)
 
 evaluate() {
     for name in ${CONTROLLERS:-baseline lqr method1 method2 method3}; do
@@ -23,6 +24,14 @@ evaluate() {
         balance evaluate --controller "$spec" --trials 1000 --seed 0 --workers "$WORKERS" \
             --out "trained/$name/evaluation.json" --json > /dev/null
         echo "evaluated $name"
+    done
+}
+
+stochastic() {
+    for name in method1 method2 method3; do
+        balance evaluate --controller "trained/$name" --trials 1000 --seed 0 --workers "$WORKERS" --stochastic \
+            --out "trained/$name/evaluation_stochastic.json" --json > /dev/null
+        echo "evaluated trained/$name, stochastic"
     done
 }
 

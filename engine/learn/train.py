@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 import signal
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -28,7 +29,7 @@ from engine.learn.sampler import SUCCESS, RolloutRequest, Sampler, rollout_worke
 from engine.learn.validation import ValidationSet, Validator
 from engine.learn.widen import widen_actor_critic, widen_norm
 from engine.model.constants import physics_hz
-from engine.provenance import git_commit
+from engine.provenance import CONTROLLER_FILE, git_commit
 from engine.sim.balance_env import TERMINATION_REASONS, EnvConfig, action_dim, observation_dim
 from engine.sim.coordination import MCNConfig, MuscleCoordinationNet
 from engine.sim.profiles import PROFILE_FEATURES, MuscleProfile, ProfileDistribution, profile_features
@@ -436,7 +437,8 @@ class Trainer:
         kept = score > s.best_validation
         if kept:
             s.best_validation, s.best_validation_iteration = score, s.iteration
-            save_controller(self.out / "best", self.env_config(), self.ppo, self.model, self.norm, self.mcn)
+            (self.out / "best").mkdir(exist_ok=True)
+            shutil.copyfile(candidate / CONTROLLER_FILE, self.out / "best" / CONTROLLER_FILE)
         each = ", ".join(f"{label} {value:.3f}" for label, value in success.items() if label not in ("mean", "worst"))
         self.log(
             f"validation at {s.iteration}: {self.config.validation_score} {score:.3f} ({each}) in "

@@ -47,7 +47,7 @@ class Validator:
         """Success fraction on each profile, by label; their mean under "mean", their minimum under "worst"."""
         result = {}
         for label, profile in self.validation.profiles:
-            muscles = None if profile.is_healthy() else profile.muscles()
+            muscles = profile.patient_muscles()
             with TrialRunner(str(controller), muscles=muscles, rest_exit_s=REST_EXIT_S, backend=self.pool) as runner:
                 batch = runner.run(self._initial, seed=self.validation.seed)
             result[label] = float(np.mean(batch.success))

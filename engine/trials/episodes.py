@@ -364,12 +364,16 @@ class InProcess:
 _WORKER: dict = {}
 
 
-def _init_worker(spec: str, muscles: MuscleParameters | None, ended: Synchronized) -> None:
+def _start_worker(ended: Synchronized) -> None:
     die_with_parent()
     single_thread_torch()
+    _WORKER["ended"] = ended
+
+
+def _init_worker(spec: str, muscles: MuscleParameters | None, ended: Synchronized) -> None:
+    _start_worker(ended)
     _WORKER["controller"] = load_controller(spec)
     _WORKER["muscles"] = muscles
-    _WORKER["ended"] = ended
 
 
 def _count_ended(k: int) -> None:
@@ -397,9 +401,12 @@ class LocalPool:
         self._pool = context.Pool(self.width, _init_worker, (spec, muscles, self._ended))
 
     def map(self, chunks: list[TrialChunk], ended: Callable[[int], None]) -> list[TrialBatch]:
+        return self._map(_run_in_worker, [(chunk,) for chunk in chunks], ended)
+
+    def _map(self, function: Callable, arguments: list[tuple], ended: Callable[[int], None]) -> list[TrialBatch]:
         assert self._pool is not None and self._ended is not None, "open() first"
         self._ended.value = 0
-        pending = self._pool.map_async(_run_in_worker, chunks, chunksize=1)
+        pending = self._pool.starmap_async(function, arguments, chunksize=1)
         while not pending.ready():
             pending.wait(PROGRESS_POLL_S)
             ended(self._ended.value)
@@ -412,29 +419,14 @@ class LocalPool:
             self._pool = None
 
 
-_WARM: dict = {}
-
-
-def _init_warm_worker(ended: Synchronized) -> None:
-    die_with_parent()
-    single_thread_torch()
-    _WARM["ended"] = ended
-
-
 def _run_in_warm_worker(job: tuple[int, str, MuscleParameters | None], chunk: TrialChunk) -> TrialBatch:
     number, spec, muscles = job
-    if _WARM.get("job") != number:  # the first chunk of a new open(): load what it names
-        _WARM.update(job=number, controller=load_controller(spec), muscles=muscles)
-    counter = _WARM["ended"]
-
-    def ended(k: int) -> None:
-        with counter.get_lock():
-            counter.value += k
-
-    return chunk.run(_WARM["controller"], _WARM["muscles"], ended)
+    if _WORKER.get("job") != number:  # the first chunk of a new open(): load what it names
+        _WORKER.update(job=number, controller=load_controller(spec), muscles=muscles)
+    return _run_in_worker(chunk)
 
 
-class WarmPool:
+class WarmPool(LocalPool):
     """`workers` spawned processes that outlive the runners using them: each `open` names a controller and
     profile, which every worker loads with its first chunk. For a caller that runs short batches of trials
     often (a training validating its networks), which would otherwise pay a process start each time.
@@ -442,9 +434,7 @@ class WarmPool:
     `close` leaves the processes up (a TrialRunner closes its back end on exit); `shutdown` ends them."""
 
     def __init__(self, workers: int = 2) -> None:
-        self.width = workers
-        self._pool = None
-        self._ended: Synchronized | None = None
+        super().__init__(workers)
         self._job: tuple[int, str, MuscleParameters | None] | None = None
         self._opened = 0
 
@@ -452,27 +442,19 @@ class WarmPool:
         if self._pool is None:
             context = mp.get_context("spawn")
             self._ended = context.Value("q", 0)
-            self._pool = context.Pool(self.width, _init_warm_worker, (self._ended,))
+            self._pool = context.Pool(self.width, _start_worker, (self._ended,))
         self._opened += 1  # a new number even for the same path: the controller there may have been rewritten
         self._job = (self._opened, spec, muscles)
 
     def map(self, chunks: list[TrialChunk], ended: Callable[[int], None]) -> list[TrialBatch]:
-        assert self._pool is not None and self._ended is not None and self._job is not None, "open() first"
-        self._ended.value = 0
-        pending = self._pool.starmap_async(_run_in_warm_worker, [(self._job, c) for c in chunks], chunksize=1)
-        while not pending.ready():
-            pending.wait(PROGRESS_POLL_S)
-            ended(self._ended.value)
-        return pending.get()
+        assert self._job is not None, "open() first"
+        return self._map(_run_in_warm_worker, [(self._job, chunk) for chunk in chunks], ended)
 
     def close(self) -> None:
         self._job = None
 
     def shutdown(self) -> None:
-        if self._pool is not None:
-            self._pool.terminate()
-            self._pool.join()
-            self._pool = None
+        super().close()
 
 
 def default_backend(workers: int) -> TrialBackend:

@@ -26,6 +26,7 @@
 #                      ADAPTIVE/conditions/CONDITION (ADAPTIVE: trained/adaptive by default)
 #   healthy-regions    trained/method1's region on the muscles of every patient condition that has none yet
 #   pages              trained/conditions/CONDITION/page: balance conditions over every region there is of it
+#   dense-pages        trained/conditions/CONDITION/dense/page again, over the dense regions there are (no trials)
 #   free-pages         trained/conditions/CONDITION/free_pelvis/page: the free-pelvis retrained region over the
 #                      free-pelvis healthy one, with the planar retrained one beside
 #   evaluations        evaluation.json of every retrained condition (on its muscles, free pelvis included),
@@ -199,6 +200,8 @@ for job in "$@"; do
             for c in left_weak30 left_paralysed; do free_page "$c"; done ;;
         pages)
             for c in "${CONDITIONS[@]}"; do page "$c"; done ;;
+        dense-pages)
+            for c in "${CONDITIONS[@]}"; do dense_page "$c"; done ;;
         healthy-regions)
             for c in "${CONDITIONS[@]:0:4}"; do
                 out=trained/method1/profiles/$c

@@ -246,4 +246,4 @@ def test_the_shipped_conditioned_controller_acts_on_the_profile_it_observes():
     assert healthy.reason in ("time_limit", "settled") and paralysed.reason in ("time_limit", "settled")
     assert not_adapted.reason in ("slide", "lift", "fall") and not_adapted.end_time < 5.0
     knee_l = JOINT_COLUMNS.index("knee_l")
-    assert abs(paralysed.joints[-1, knee_l] - healthy.joints[-1, knee_l]) > 0.05  # measured: 0.11 rad
+    assert abs(paralysed.joints[-1, knee_l] - healthy.joints[-1, knee_l]) > 0.05  # measured: 0.13 rad

@@ -80,11 +80,13 @@ def test_a_cancel_stops_the_tasks_mid_run(cluster):
         raise Cancelled
 
     with use_cluster(cluster), TrialRunner(SHIPPED) as runner:
-        start = time.monotonic()
         with pytest.raises(Cancelled):
             runner.run(sample_initial_states(400, 1), progress=cancel)
-        assert time.monotonic() - start < 30  # 400 trials on 2 CPUs would take far longer
-        pids = [pid for attempts in runner._open.chunk_state()["pids"].values() for pid in attempts]
+        state = runner._open.chunk_state()
+        # 400 trials make one chunk of 200 a CPU, minutes of simulation each: a chunk that reports its
+        # seconds ran to its end, so the cancel did not stop it (a bound on work, not on wall time)
+        assert not state["seconds"], state["seconds"]
+        pids = [pid for attempts in state["pids"].values() for pid in attempts]
         assert pids, "the tasks had started"
         deadline = time.monotonic() + 15
         while any(alive(pid) for pid in pids) and time.monotonic() < deadline:

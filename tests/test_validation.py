@@ -50,7 +50,7 @@ def test_validator_matches_direct_trials_and_reloads_a_rewritten_controller(tmp_
     for result in results.values():
         assert result["mean"] == pytest.approx((result["healthy"] + result["left paralysed"]) / 2)
         assert result["worst"] == min(result["healthy"], result["left paralysed"])
-    # method 1 recovers 1.8% of the test states with a paralysed left side, trained/adaptive 55.3%
+    # method 1 recovers 1.8% of the test states with a paralysed left side, trained/adaptive 63.9%
     assert results["method1"]["left paralysed"] < results["method1"]["healthy"]
     assert results["adaptive"]["left paralysed"] > 0  # the conditioned controller stands on one leg
 

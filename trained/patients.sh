@@ -16,6 +16,8 @@
 #                      the free-pelvis retrained controller's dense region (left_weak30, left_paralysed,
 #                      healthy_per_side) into trained/conditions/CONDITION/free_pelvis/dense, and for the two
 #                      left conditions its page over the free-pelvis healthy dense one in free_pelvis/dense/page
+#   free-not-adapted   the free-pelvis healthy controller's 1000-trial region on the muscles of left_weak30 and
+#                      left_paralysed, into trained/conditions/CONDITION/free_pelvis/not_adapted, and the free pages
 #   adaptive-dense     the conditioned controller's dense region on every condition's muscles, into
 #                      ADAPTIVE/conditions/CONDITION/dense, and each condition's dense page again with it
 #   seed1              method 1 again with seed 1 (the seed floor), and its healthy region
@@ -135,11 +137,13 @@ free_page() {  # free_page CONDITION (left_weak30 or left_paralysed)
     for needed in "$healthy" "$dir/free_pelvis/region/region.json"; do
         [ -f "$needed" ] || { echo "free page $c: no $needed yet" >&2; return 0; }
     done
+    local not_adapted=() other=$dir/free_pelvis/not_adapted/region.json
+    [ -f "$other" ] && not_adapted=(--region "healthy free-pelvis controller, not adapted=$other")
     balance conditions --region "$label=$healthy" --healthy "$label" \
         --region "retrained, free pelvis=$dir/free_pelvis/region/region.json" --retrained "retrained, free pelvis" \
         --region "retrained, planar pelvis=$dir/region/region.json" \
         --region "healthy, planar pelvis=trained/conditions/healthy_per_side/region/region.json" \
-        --title "${TITLES[$c]}, free pelvis" --out "$dir/free_pelvis/page" --json > /dev/null
+        "${not_adapted[@]}" --title "${TITLES[$c]}, free pelvis" --out "$dir/free_pelvis/page" --json > /dev/null
     echo "page $dir/free_pelvis/page"
 }
 
@@ -198,6 +202,12 @@ for job in "$@"; do
             echo "page trained/lqr/page" ;;
         free-pages)
             for c in left_weak30 left_paralysed; do free_page "$c"; done ;;
+        free-not-adapted)
+            for c in left_weak30 left_paralysed; do
+                region trained/conditions/healthy_per_side/free_pelvis "trained/conditions/$c/free_pelvis/not_adapted" \
+                    "trained/conditions/$c/profile.json"
+                free_page "$c"
+            done ;;
         pages)
             for c in "${CONDITIONS[@]}"; do page "$c"; done ;;
         dense-pages)

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from tiny_training import TINY_PPO, tiny_config
 
 from engine.learn.config import TrainConfig
 from engine.learn.controller import load_controller, profile_adaptation, save_controller
-from engine.learn.ppo import PPOConfig
 from engine.learn.train import Trainer
 from engine.model.compiled import MUSCLE_NAMES
 from engine.sim.balance_env import BatchedBalanceEnv
@@ -18,6 +18,13 @@ from engine.sim.config import BODY_OBSERVATION_DIM, EnvConfig
 from engine.sim.coordination import ExactCoordinator
 from engine.sim.muscles import MuscleParameters
 from engine.sim.profiles import PROFILE_FEATURES, MuscleProfile, ProfileDistribution
+
+ONE_EPOCH = replace(TINY_PPO, epochs=1)
+
+
+def one_iteration(**fields) -> TrainConfig:
+    """One iteration of one worker with a very short MCN pre-training."""
+    return tiny_config(iterations=1, workers=1, mcn_pretrain_transitions=64, mcn_pretrain_steps=5, **fields)
 
 
 def test_distribution_draws_every_case_inside_its_stated_ranges():
@@ -113,17 +120,9 @@ def test_a_weaker_side_can_be_drawn_at_its_lowest_strength():
 
 
 def test_a_controller_trained_over_patients_reads_the_profile(tmp_path):
-    config = TrainConfig(
-        iterations=1,
-        workers=1,
-        envs_per_worker=4,
-        mcn_pretrain_transitions=64,
-        mcn_pretrain_steps=5,
-        patient_profiles=True,
-    )
     distribution = ProfileDistribution(side_min=0.2, p_side_at_min=0.5)
-    ppo = PPOConfig(transitions_per_iteration=64, epochs=1, minibatch_size=32)
-    trainer = Trainer(tmp_path, config, ppo, log=lambda *_: None, profiles=distribution)
+    config = one_iteration(patient_profiles=True)
+    trainer = Trainer(tmp_path, config, ONE_EPOCH, log=lambda *_: None, profiles=distribution)
     trainer.run()
     save_controller(tmp_path, trainer.env_config(), trainer.ppo, trainer.model, trainer.norm, trainer.mcn)
     assert trainer.write_metadata()["profile_distribution"]["side_min"] == 0.2
@@ -195,9 +194,8 @@ def test_only_a_healthy_controller_widens_to_a_conditioned_one():
 
 @pytest.mark.parametrize("init_std", [None, 0.4])
 def test_a_fine_tune_keeps_the_loaded_exploration_unless_told_to_restart_it(tmp_path, init_std):
-    config = TrainConfig(iterations=1, workers=1, envs_per_worker=4, init_std=init_std)
-    ppo = PPOConfig(transitions_per_iteration=64, epochs=1, minibatch_size=32)
-    trainer = Trainer(tmp_path, config, ppo, init_from=SHIPPED_METHOD1, log=lambda *_: None)
+    config = one_iteration(init_std=init_std)
+    trainer = Trainer(tmp_path, config, ONE_EPOCH, init_from=SHIPPED_METHOD1, log=lambda *_: None)
     trainer.run()
     loaded = load_controller(SHIPPED_METHOD1).policy.log_std.detach().exp().mean().item()
     expected = loaded if init_std is None else init_std
@@ -207,9 +205,8 @@ def test_a_fine_tune_keeps_the_loaded_exploration_unless_told_to_restart_it(tmp_
 
 def test_a_controller_retrained_on_one_patient_knows_its_profile(tmp_path):
     weak = MuscleProfile(side_strength={"l": 0.7})
-    config = TrainConfig(iterations=1, workers=1, envs_per_worker=4, mcn_pretrain_transitions=64, mcn_pretrain_steps=5)
-    ppo = PPOConfig(transitions_per_iteration=64, epochs=1, minibatch_size=32)
-    trainer = Trainer(tmp_path, config, ppo, EnvConfig(symmetric_action=False), log=lambda *_: None, profile=weak)
+    config = one_iteration()
+    trainer = Trainer(tmp_path, config, ONE_EPOCH, EnvConfig(symmetric_action=False), log=lambda *_: None, profile=weak)
     trainer.run()
     save_controller(tmp_path, trainer.env_config(), trainer.ppo, trainer.model, trainer.norm, trainer.mcn)
     assert trainer.write_metadata()["profile"]["side_strength"] == {"l": 0.7}

@@ -396,9 +396,13 @@ class LocalPool:
         self._ended: Synchronized | None = None
 
     def open(self, spec: str, controller: Controller, muscles: MuscleParameters | None) -> None:
+        self._start(_init_worker, spec, muscles)
+
+    def _start(self, initializer: Callable, *arguments) -> None:
+        """The spawned workers, each running `initializer(*arguments, ended)` with the shared counter."""
         context = mp.get_context("spawn")
         self._ended = context.Value("q", 0)
-        self._pool = context.Pool(self.width, _init_worker, (spec, muscles, self._ended))
+        self._pool = context.Pool(self.width, initializer, (*arguments, self._ended))
 
     def map(self, chunks: list[TrialChunk], ended: Callable[[int], None]) -> list[TrialBatch]:
         return self._map(_run_in_worker, [(chunk,) for chunk in chunks], ended)
@@ -440,9 +444,7 @@ class WarmPool(LocalPool):
 
     def open(self, spec: str, controller: Controller, muscles: MuscleParameters | None) -> None:
         if self._pool is None:
-            context = mp.get_context("spawn")
-            self._ended = context.Value("q", 0)
-            self._pool = context.Pool(self.width, _start_worker, (self._ended,))
+            self._start(_start_worker)
         self._opened += 1  # a new number even for the same path: the controller there may have been rewritten
         self._job = (self._opened, spec, muscles)
 

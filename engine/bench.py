@@ -11,7 +11,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from engine.model.compiled import load_model
+from engine.model.compiled import load_model, moment_support
 from engine.model.constants import physics_hz
 
 if TYPE_CHECKING:
@@ -56,7 +56,10 @@ def closed_loop_throughput(n_envs: int = 64, seconds: float = 5.0, coordinator: 
     from engine.sim.coordination import ExactCoordinator, MuscleCoordinationNet, NetworkCoordinator
 
     torch.manual_seed(seed)
-    coord = NetworkCoordinator(MuscleCoordinationNet()) if coordinator == "mcn" else ExactCoordinator()
+    if coordinator == "mcn":
+        coord = NetworkCoordinator(MuscleCoordinationNet(), moment_support())
+    else:
+        coord = ExactCoordinator()
     env = BatchedBalanceEnv(n_envs, coordinator=coord, seed=seed)
     env.reset()
     target = np.tile(env.config.target_posture, (n_envs, 1))
@@ -77,9 +80,18 @@ def _worker(args: tuple[int, float, str, int]) -> float:
 
 
 def bench_sim(n_envs: int = 64, seconds: float = 5.0, coordinator: str = "mcn") -> dict:
-    # Best of three for every figure: this VM's timings vary by 10-20% from run to run.
-    raw = max(raw_rollout_throughput(threads=1, seed=s) for s in range(3))
-    one = max(closed_loop_throughput(n_envs, seconds, coordinator, seed=s) for s in range(3))
+    # Best of three for every throughput: this VM's timings vary by 10-20% from run to run. The closed loop
+    # over raw is the median of three paired runs, each closed loop against the raw rollouts run just before
+    # and just after it, so that the VM's drift between runs cancels out of the ratio.
+    raws, closed, ratios = [], [], []
+    before = raw_rollout_throughput(threads=1, seed=0)
+    for s in range(3):
+        closed.append(closed_loop_throughput(n_envs, seconds, coordinator, seed=s))
+        after = raw_rollout_throughput(threads=1, seed=s + 1)
+        raws += [before, after]
+        ratios.append(closed[-1] / (0.5 * (before + after)))
+        before = after
+    raw, one = max(raws), max(closed)
     ctx = mp.get_context("spawn")
     with ctx.Pool(2) as pool:
         runs = [[(n_envs, seconds, coordinator, 2 * r + s) for s in range(2)] for r in range(3)]
@@ -87,7 +99,8 @@ def bench_sim(n_envs: int = 64, seconds: float = 5.0, coordinator: str = "mcn") 
     return {
         "raw_rollout_one_thread_steps_per_s": round(raw),
         "closed_loop_one_core_steps_per_s": round(one),
-        "closed_loop_over_raw": round(one / raw, 3),
+        "closed_loop_over_raw": round(float(np.median(ratios)), 3),
+        "closed_loop_over_raw_each_run": [round(r, 3) for r in ratios],
         "closed_loop_two_cores_steps_per_s": round(both),
         "two_cores_over_one": round(both / one, 3),
         "n_envs_per_process": n_envs,

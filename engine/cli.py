@@ -25,6 +25,7 @@ TRAIN_PPO_FLAGS = (
     "gamma",
     "gae_lambda",
     "learning_rate",
+    "final_learning_rate",
     "minibatch_size",
     "transitions_per_iteration",
     "epochs",

@@ -38,6 +38,7 @@ class Option:
     ge: float | None = None
     gt: float | None = None
     le: float | None = None
+    lt: float | None = None
     choices: tuple[str, ...] = ()
     """The values of a `Literal[...]` field of strings."""
 
@@ -48,10 +49,10 @@ class Option:
     @property
     def allowed(self) -> str:
         """The range as text: "[1, 1000000]", "(0, inf)"; "" when there is none (choices are not a range)."""
-        if self.ge is None and self.gt is None and self.le is None:
+        if self.ge is None and self.gt is None and self.le is None and self.lt is None:
             return ""
         lo = f"[{self.ge}" if self.ge is not None else (f"({self.gt}" if self.gt is not None else "(-inf")
-        hi = f"{self.le}]" if self.le is not None else "inf)"
+        hi = f"{self.le}]" if self.le is not None else (f"{self.lt})" if self.lt is not None else "inf)")
         return f"{lo}, {hi}"
 
     def admits(self, value: float) -> bool:
@@ -60,6 +61,7 @@ class Option:
             and (self.ge is None or value >= self.ge)
             and (self.gt is None or value > self.gt)
             and (self.le is None or value <= self.le)
+            and (self.lt is None or value < self.lt)
         )
 
 
@@ -78,7 +80,7 @@ def options(config: type, only: tuple[str, ...] | None = None) -> dict[str, Opti
             hint, *metadata = typing.get_args(hint)
             for item in metadata:
                 for bound in item if isinstance(item, annotated_types.GroupedMetadata) else [item]:
-                    for key in ("ge", "gt", "le"):
+                    for key in ("ge", "gt", "le", "lt"):
                         if hasattr(bound, key):
                             bounds[key] = getattr(bound, key)
         nullable = isinstance(hint, types.UnionType) and type(None) in typing.get_args(hint)

@@ -114,6 +114,10 @@ def test_train_flags_come_from_the_train_config():
     assert "--hidden" not in help_text and "--action-scale" not in help_text
     bad = _balance("train", "--method", "1", "--out", "unused", "--epochs", "0")
     assert bad.returncode == 2 and "--epochs must be an integer in [1, 1000], got 0" in bad.stderr
+    bad = _balance("train", "--method", "1", "--out", "unused", "--final-learning-rate", "2")
+    assert bad.returncode == 2 and "--final-learning-rate must be a finite number in [0, 1], got 2" in bad.stderr
+    bad = _balance("train", "--method", "1", "--out", "unused", "--policy-average", "1")  # an open bound
+    assert bad.returncode == 2 and "--policy-average must be a finite number in [0, 1), got 1" in bad.stderr
 
 
 def test_flags_parse_into_the_config_with_its_defaults():

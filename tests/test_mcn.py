@@ -12,7 +12,7 @@ from engine.learn.controller import load_controller
 from engine.learn.mcn_training import CoordinationBuffer, mcn_loss, tracking_error, train_mcn
 from engine.learn.ppo import PPOConfig, RunningNorm
 from engine.learn.sampler import RolloutRequest, RolloutWorker
-from engine.model.compiled import SIDED_MUSCLE_NAMES
+from engine.model.compiled import SIDED_MUSCLE_NAMES, moment_support
 from engine.sim.balance_env import EnvConfig
 from engine.sim.coordination import (
     LEGACY_MCN,
@@ -90,6 +90,29 @@ def test_shipped_controllers_have_the_second_generation_mcn(method):
     x = torch.from_numpy(np.concatenate([A.reshape(8, -1), b, tau], 1).astype(np.float32) / 100.0)
     with torch.no_grad():
         np.testing.assert_allclose(controller.mcn(x).numpy(), a, atol=1e-6)
+
+
+def test_the_moment_support_holds_every_nonzero_entry_of_a_on_real_states(exact_tuples):
+    A = np.concatenate([exact_tuples[0][0], exact_tuples[1][0]]).reshape(-1, 6 * 18)
+    support = moment_support()
+    # MuJoCo's tendon Jacobian has an entry on every dof between a muscle's attachments and the root, 19 a
+    # leg; those on joints a muscle does not cross (the soleus on the hip) hold rounding, not zeros.
+    assert support.size == 38
+    outside = np.setdiff1d(np.arange(6 * 18), support)
+    assert np.all(A[:, outside] == 0.0)
+    assert np.all(np.any(A[:, support] != 0.0, axis=0))  # no entry in the support is always zero
+    assert np.all(support % 18 // 9 == support // 18 // 3)  # a muscle acts on its own leg's joints only
+
+
+@pytest.mark.parametrize("name", ["method1", "adaptive"])
+def test_the_compacted_first_layer_gives_the_same_excitations_to_the_bit(exact_tuples, name):
+    A, b, tau = (np.concatenate([part[j] for part in exact_tuples]) for j in range(3))
+    mcn = load_controller(ROOT / "trained" / name).mcn
+    full = NetworkCoordinator(mcn).excitations(A, b, tau)
+    compact = NetworkCoordinator(mcn, moment_support())
+    assert np.array_equal(compact.excitations(A, b, tau), full)
+    assert np.array_equal(compact.excitations(A[:5], b[:5], tau[:5]), full[:5])  # a partly live batch
+    assert 0.0 < full.mean() < 1.0
 
 
 def test_a_briefly_pretrained_mcn_uses_every_muscle_and_is_mirror_symmetric(exact_tuples):

@@ -69,6 +69,11 @@ class TrainConfig:
     init_std: Annotated[float | None, Interval(gt=0, le=2)] = None
     """With init_from: the policy's action SD (scaled targets) to restart from; None keeps the loaded
     controller's own. A fine-tune that must find a new way to stand needs a fresh run's exploration."""
+    policy_average: Annotated[float, Interval(ge=0, lt=1)] = 0.0
+    """Decay per iteration of an exponential moving average of the policy's weights, taken after every PPO
+    update; the averaged networks are the ones validated, kept and shipped (the rollouts still run the
+    current ones). 0: no averaging. Smooths out the iteration-to-iteration swings of the deterministic
+    policy that PPO's steps leave; 0.9 averages over about the last 10 iterations."""
     patient_profiles: bool = False
     """Train one controller over patients: every episode draws its muscles from an
     engine.sim.profiles.ProfileDistribution, the CPN observes the profile and sets each side's targets."""
@@ -89,6 +94,9 @@ class PPOConfig:
     """GAE lambda (not stated in the paper)."""
     learning_rate: Annotated[float, Interval(gt=0, le=1)] = 1e-4
     """Adam step size for both networks."""
+    final_learning_rate: Annotated[float | None, Interval(ge=0, le=1)] = None
+    """Adam step size at the run's last iteration, reached linearly from learning_rate over
+    TrainConfig.iterations (CleanRL's annealing); None: learning_rate throughout."""
     minibatch_size: Annotated[int, Interval(ge=1, le=10**6)] = 128
     """Transitions per gradient step."""
     transitions_per_iteration: Annotated[int, Interval(ge=1, le=10**7)] = 2048

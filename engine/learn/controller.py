@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from engine.learn.ppo import ActorCritic, PPOConfig, RunningNorm
+from engine.model.compiled import moment_support
 from engine.provenance import BASELINE, BUILT_IN_CONTROLLERS, CLASSICAL, CONTROLLER_FILE
 from engine.sim.balance_env import BatchedBalanceEnv, EnvConfig
 from engine.sim.coordination import (
@@ -86,7 +87,9 @@ class LearnedController:
         return replace(self, noise=np.random.default_rng(seed))
 
     def coordinator(self) -> Coordinator:
-        return ExactCoordinator() if self.exact_coordination else NetworkCoordinator(self.mcn)
+        if self.exact_coordination:
+            return ExactCoordinator()
+        return NetworkCoordinator(self.mcn, moment_support(self.env_config.pelvis_joint))
 
 
 def action_to_targets(action: np.ndarray, env_config: EnvConfig, ppo_config: PPOConfig) -> np.ndarray:

@@ -55,6 +55,15 @@ class ActorCritic(nn.Module):
         return action, dist.log_prob(action).sum(-1), self.value(obs)[:, 0]
 
 
+def learning_rate_at(ppo: PPOConfig, iteration: int, iterations: int) -> float:
+    """Adam step size of iteration `iteration` (0-based) of a run of `iterations`: ppo.learning_rate, or with
+    ppo.final_learning_rate a straight line from the one at the first iteration to the other at the last."""
+    if ppo.final_learning_rate is None:
+        return ppo.learning_rate
+    fraction = min(1.0, iteration / max(1, iterations - 1))
+    return ppo.learning_rate + fraction * (ppo.final_learning_rate - ppo.learning_rate)
+
+
 class RunningNorm:
     """Running mean and variance of observations (Chan et al.'s parallel update)."""
 

@@ -20,6 +20,7 @@ import torch
 from engine.cluster import ClusterError, RayCluster, current_cluster
 from engine.learn.controller import action_to_targets
 from engine.learn.ppo import ActorCritic, PPOConfig, RunningNorm
+from engine.model.compiled import moment_support
 from engine.processes import die_with_parent, single_thread_torch
 from engine.sim.balance_env import TERMINATION_REASONS, BatchedBalanceEnv, EnvConfig
 from engine.sim.coordination import ExactCoordinator, MCNConfig, MuscleCoordinationNet, NetworkCoordinator
@@ -71,7 +72,7 @@ class RolloutWorker:
             if self.mcn.config != request.mcn_config:
                 self.mcn = MuscleCoordinationNet(request.mcn_config)
             self.mcn.load_state_dict(request.mcn)
-            env.coordinator = NetworkCoordinator(self.mcn)
+            env.coordinator = NetworkCoordinator(self.mcn, moment_support(env.config.pelvis_joint))
         env.coordination_log = [] if request.log_coordination else None
 
         T, N = request.steps, env.n_envs

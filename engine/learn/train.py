@@ -10,6 +10,7 @@ layer. Everything needed to resume (networks, optimisers, normaliser, buffer, RN
 
 from __future__ import annotations
 
+import copy
 import csv
 import json
 import shutil
@@ -24,7 +25,7 @@ import torch
 from engine.learn.config import TrainConfig
 from engine.learn.controller import dataclass_from_dict, env_config_from_dict, load_mcn, save_controller
 from engine.learn.mcn_training import CoordinationBuffer, tracking_error, train_mcn
-from engine.learn.ppo import ActorCritic, PPOConfig, RunningNorm, gae_advantages, ppo_update
+from engine.learn.ppo import ActorCritic, PPOConfig, RunningNorm, gae_advantages, learning_rate_at, ppo_update
 from engine.learn.sampler import SUCCESS, RolloutRequest, Sampler, rollout_worker_args, start_sampler
 from engine.learn.validation import ValidationSet, Validator
 from engine.learn.widen import widen_actor_critic, widen_norm
@@ -96,6 +97,7 @@ class Trainer:
         self.obs_dim = observation_dim(self.base_env_config)
         self.model = ActorCritic(self.obs_dim, action_dim(self.base_env_config), self.ppo.hidden, self.ppo.initial_std)
         self.optimiser = torch.optim.Adam(self.model.parameters(), lr=self.ppo.learning_rate)
+        self.average: ActorCritic | None = None  # with config.policy_average: the averaged networks
         self.norm = RunningNorm(self.obs_dim)
         self.mcn = MuscleCoordinationNet(MCNConfig())
         self.mcn_optimiser = torch.optim.Adam(self.mcn.parameters(), lr=config.mcn_learning_rate)
@@ -136,6 +138,7 @@ class Trainer:
             "ppo": asdict(self.ppo),
             "env_config": asdict(self.base_env_config),
             "model": self.model.state_dict(),
+            "average": self.average.state_dict() if self.average is not None else None,
             "optimiser": self.optimiser.state_dict(),
             "mcn": self.mcn.state_dict(),
             "mcn_config": self.mcn.config.to_dict(),
@@ -173,6 +176,9 @@ class Trainer:
             else (),
         )
         trainer.model.load_state_dict(saved["model"])
+        if saved.get("average") is not None:
+            trainer.average = copy.deepcopy(trainer.model)
+            trainer.average.load_state_dict(saved["average"])
         trainer.optimiser.load_state_dict(saved["optimiser"])
         trainer.mcn = load_mcn(saved)  # the checkpoint's own architecture (1 for a checkpoint without one)
         trainer.mcn_optimiser = torch.optim.Adam(trainer.mcn.parameters(), lr=config.mcn_learning_rate)
@@ -199,6 +205,7 @@ class Trainer:
         self.mcn = load_mcn(saved, replace(own, leak=MCNConfig().leak))
         self.optimiser = torch.optim.Adam(self.model.parameters(), lr=self.ppo.learning_rate)
         self.mcn_optimiser = torch.optim.Adam(self.mcn.parameters(), lr=self.config.mcn_learning_rate)
+        self.average = None  # restarted from the loaded networks
 
     def _widened(self, saved: dict) -> tuple[dict, dict]:
         """A healthy controller's networks widened to this conditioned one's (engine.learn.widen): the
@@ -240,6 +247,8 @@ class Trainer:
             self.mcn_report["init_from"] = str(self.init_from)
         elif fresh and self.config.method == 2:
             self.state.phase = 2
+        if self.config.policy_average and self.average is None:
+            self.average = copy.deepcopy(self.model)
         self._start_pool()
         if self.config.validate_every:
             self.validator = Validator(self.validation, self.config.workers)
@@ -329,7 +338,12 @@ class Trainer:
             "advantages": adv.ravel(),
             "returns": ret.ravel(),
         }
+        learning_rate = learning_rate_at(self.ppo, s.iteration, c.iterations)
+        for group in self.optimiser.param_groups:
+            group["lr"] = learning_rate
         losses = ppo_update(self.model, self.optimiser, flat, self.ppo, self.rng)
+        if self.average is not None:
+            average_into(self.average, self.model, self.config.policy_average)
         self.norm.update(batch["obs"].reshape(-1, self.obs_dim).astype(float))
 
         tuples = [o["coordination"] for o in outs if o["coordination"] is not None]
@@ -374,6 +388,7 @@ class Trainer:
             "samples_per_s": n_transitions / elapsed,
             "sampling_share": t_sample / elapsed,
             "policy_std": self.model.log_std.exp().mean().item(),
+            "learning_rate": learning_rate,
             "mcn_loss": mcn_loss,
             "mcn_torque_rms_nm": mcn_rms,
             "mcn_unused_muscles": mcn_unused,
@@ -402,6 +417,8 @@ class Trainer:
         best = self.out / "best"
         if (best / "controller.pt").exists():
             self.load_networks(best)
+        if self.config.policy_average:
+            self.average = copy.deepcopy(self.model)
         self.state.phase = 2
         self.state.best_success = self.state.best_validation = -1.0
         self.log(f"curriculum: method 2 from the best method-1 networks at iteration {self.state.iteration}")
@@ -419,16 +436,19 @@ class Trainer:
         if success > s.best_success:
             s.best_success = success
             if self.validator is None:
-                save_controller(self.out / "best", self.env_config(), self.ppo, self.model, self.norm, self.mcn)
+                save_controller(
+                    self.out / "best", self.env_config(), self.ppo, self.shipped_policy(), self.norm, self.mcn
+                )
 
     def _validate(self) -> None:
-        """Every validate_every iterations: the current networks on the validation set, kept if best."""
+        """Every validate_every iterations: the networks it would ship (shipped_policy) on the validation set,
+        kept if best."""
         s = self.state
         if s.iteration % self.config.validate_every:
             return
         assert self.validator is not None
         candidate = self.out / CANDIDATE_DIR
-        save_controller(candidate, self.env_config(), self.ppo, self.model, self.norm, self.mcn)
+        save_controller(candidate, self.env_config(), self.ppo, self.shipped_policy(), self.norm, self.mcn)
         start = time.perf_counter()
         success = self.validator.success(candidate)
         s.curve[-1].update({f"validation_{label}": value for label, value in success.items()})
@@ -445,6 +465,10 @@ class Trainer:
             f"{s.curve[-1]['validation_s']:.0f} s"
             + (" - kept" if kept else f"; best {s.best_validation:.3f} at {s.best_validation_iteration}")
         )
+
+    def shipped_policy(self) -> ActorCritic:
+        """The networks that are validated, kept and shipped: the averaged ones with policy_average."""
+        return self.average if self.average is not None else self.model
 
     def _write_curve(self) -> None:
         if not self.state.curve:
@@ -489,6 +513,13 @@ class Trainer:
         }
         (self.out / "metadata.json").write_text(json.dumps(meta, indent=2))
         return meta
+
+
+@torch.no_grad()
+def average_into(average: torch.nn.Module, current: torch.nn.Module, decay: float) -> None:
+    """average <- decay * average + (1 - decay) * current, parameter by parameter (Polyak averaging)."""
+    for kept, new in zip(average.parameters(), current.parameters(), strict=True):
+        kept.mul_(decay).add_(new, alpha=1.0 - decay)
 
 
 def mcn_summary(report: dict) -> str:
@@ -556,5 +587,5 @@ def train(
     if best.exists():
         (out / "controller.pt").write_bytes(best.read_bytes())
     else:
-        save_controller(out, trainer.env_config(), trainer.ppo, trainer.model, trainer.norm, trainer.mcn)
+        save_controller(out, trainer.env_config(), trainer.ppo, trainer.shipped_policy(), trainer.norm, trainer.mcn)
     return trainer.write_metadata()

@@ -153,6 +153,27 @@ def tendon_jacobian_scatter(m: mujoco.MjModel) -> np.ndarray:
     return rows * m.nv + m.ten_J_colind[: rows.size]
 
 
+def moment_entries(m: mujoco.MjModel, actuated_dofs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Which of `data.ten_J`'s sparse entries fall on the actuated dofs (k,), and where each lands in the
+    flat (n_actuated * ntendon) moment matrix (k,): the entries that a muscle crossing a joint fills."""
+    tendon, dof = np.divmod(tendon_jacobian_scatter(m), m.nv)
+    slot = np.full(m.nv, -1)
+    slot[actuated_dofs] = np.arange(actuated_dofs.size)
+    entries = np.flatnonzero(slot[dof] >= 0)
+    return entries, slot[dof[entries]] * m.ntendon + tendon[entries]
+
+
+@cache
+def moment_support(pelvis_joint: PelvisJoint = "planar") -> np.ndarray:
+    """Flat indices into the (6, 18) moment matrix of the entries that can be nonzero, sorted: those of the
+    tendon Jacobian's structure, every dof between a muscle's attachments and the root (38 of 108; the other
+    leg's joints never). Every other entry is exactly zero in every state."""
+    m = load_model(pelvis_joint)
+    support = np.unique(moment_entries(m, model_index(m).actuated_dofs)[1])
+    support.setflags(write=False)
+    return support
+
+
 def dense_tendon_jacobian(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
     """dL/dq of every tendon, (ntendon, nv), for the positions last computed in `d`."""
     dense = np.zeros(m.ntendon * m.nv)

@@ -21,7 +21,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from engine.model.compiled import ModelIndex, load_model, model_index, tendon_jacobian_scatter
+from engine.model.compiled import ModelIndex, load_model, model_index, moment_entries
 from engine.model.constants import upright_omega
 from engine.model.pelvis import pelvis_pitch
 from engine.model.world import WorldViews, load_world, mass_matrix_gather, world_views
@@ -88,19 +88,14 @@ class BatchedBalanceEnv:
 
         nv, nt = self.model.nv, self.model.ntendon
         # Sparse ten_J entries on actuated dofs, and where each lands in the (6, 18) moment matrix.
-        scatter = tendon_jacobian_scatter(self.model)
-        tendon, dof = np.divmod(scatter, nv)
-        slot = np.full(nv, -1)
-        slot[self.index.actuated_dofs] = np.arange(self.index.actuated_dofs.size)
-        self._moment_entries = np.flatnonzero(slot[dof] >= 0)
-        self._moment_slots = slot[dof[self._moment_entries]] * nt + tendon[self._moment_entries]
+        self._moment_entries, self._moment_slots = moment_entries(self.model, self.index.actuated_dofs)
         self._kp = np.zeros(nv)
         self._kv = np.zeros(nv)
         self._kp[self.index.actuated_dofs] = self.config.kp
         self._kv[self.index.actuated_dofs] = self.config.kv
         n = n_envs
         self.sensors = np.zeros((n, self.model.nsensordata))
-        self.ten_J = np.zeros((n, scatter.size))
+        self.ten_J = np.zeros((n, self.model.ten_J_rownnz.sum()))
         self.bias = np.zeros((n, nv))
         self.constraint = np.zeros((n, nv))
         self.qpos = np.zeros((n, self.model.nq))

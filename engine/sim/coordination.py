@@ -261,17 +261,33 @@ class NetworkCoordinator:
     It runs on a snapshot of the network's weights taken at construction (transposed and contiguous, one
     addmm per layer: about a fifth faster than the module call at 64 environments); build a new one after
     the network changes.
+
+    moment_support: flat indices into the (6, 18) moment matrix of the entries of A that the model can make
+    nonzero (engine.model.compiled.moment_support). With it the first layer multiplies only those inputs,
+    b and tau: 50 of its 120 inputs. The others are zero in every state and add nothing to the layer's sums, so
+    the excitations are the same to the bit (tests hold it on real states). Without it any A is accepted,
+    as the MCN's training needs for its mirrored tuples.
     """
 
-    def __init__(self, net: MuscleCoordinationNet):
+    def __init__(self, net: MuscleCoordinationNet, moment_support: np.ndarray | None = None):
         self.net = net
         linears = [layer for layer in net.body if isinstance(layer, nn.Linear)]
         self._layers = [(layer.weight.detach().t().contiguous(), layer.bias.detach().clone()) for layer in linears]
+        self._support = None if moment_support is None else np.asarray(moment_support)
+        if self._support is not None:
+            inputs = np.r_[self._support, N_JOINTS * N_MUSCLES : self._layers[0][0].shape[0]]
+            first, bias = self._layers[0]
+            self._layers[0] = (first[torch.from_numpy(inputs)].contiguous(), bias)
         self._slope = next(layer.negative_slope for layer in net.body if isinstance(layer, nn.LeakyReLU))
         self._output = net.config.output
 
     def excitations(self, A: np.ndarray, b: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        h = torch.from_numpy(coordinator_features(A, b, tau).astype(np.float32))
+        if self._support is None:
+            features = coordinator_features(A, b, tau)
+        else:
+            n = A.shape[0]
+            features = np.concatenate([A.reshape(n, -1)[:, self._support], b, tau], axis=-1) / TORQUE_SCALE
+        h = torch.from_numpy(features.astype(np.float32))
         with torch.inference_mode():
             for k, (weight, bias) in enumerate(self._layers):
                 h = torch.addmm(bias, h, weight)

@@ -46,6 +46,14 @@ def raw_rollout_throughput(batch: int = 128, steps: int = 600, threads: int = 1,
     return batch * steps / (time.perf_counter() - start)
 
 
+COORDINATORS = {
+    "mcn": "MCN-sized MLP 512-256-256 (untrained), first layer over the inputs that can be nonzero",
+    "mcn-all-inputs": "MCN-sized MLP 512-256-256 (untrained), first layer over all 120 inputs",
+    "exact": "exact bounded LSQ",
+}
+"""`balance bench sim --coordinator` choices: the muscle coordination of the closed loop."""
+
+
 def closed_loop_throughput(n_envs: int = 64, seconds: float = 5.0, coordinator: str = "mcn", seed: int = 0) -> float:
     """Physics steps/s of the batched environment holding the target posture (PD + muscles +
     coordinator at 600 Hz); environments that end are reset so the batch stays full."""
@@ -56,10 +64,10 @@ def closed_loop_throughput(n_envs: int = 64, seconds: float = 5.0, coordinator: 
     from engine.sim.coordination import ExactCoordinator, MuscleCoordinationNet, NetworkCoordinator
 
     torch.manual_seed(seed)
-    if coordinator == "mcn":
-        coord = NetworkCoordinator(MuscleCoordinationNet(), moment_support())
-    else:
+    if coordinator == "exact":
         coord = ExactCoordinator()
+    else:  # mcn-all-inputs: the first layer over all 120 inputs, the zero ones included
+        coord = NetworkCoordinator(MuscleCoordinationNet(), moment_support() if coordinator == "mcn" else None)
     env = BatchedBalanceEnv(n_envs, coordinator=coord, seed=seed)
     env.reset()
     target = np.tile(env.config.target_posture, (n_envs, 1))
@@ -83,14 +91,11 @@ def bench_sim(n_envs: int = 64, seconds: float = 5.0, coordinator: str = "mcn") 
     # Best of three for every throughput: this VM's timings vary by 10-20% from run to run. The closed loop
     # over raw is the median of three paired runs, each closed loop against the raw rollouts run just before
     # and just after it, so that the VM's drift between runs cancels out of the ratio.
-    raws, closed, ratios = [], [], []
-    before = raw_rollout_throughput(threads=1, seed=0)
+    raws, closed = [raw_rollout_throughput(threads=1, seed=0)], []
     for s in range(3):
         closed.append(closed_loop_throughput(n_envs, seconds, coordinator, seed=s))
-        after = raw_rollout_throughput(threads=1, seed=s + 1)
-        raws += [before, after]
-        ratios.append(closed[-1] / (0.5 * (before + after)))
-        before = after
+        raws.append(raw_rollout_throughput(threads=1, seed=s + 1))
+    ratios = [c / (0.5 * (raws[i] + raws[i + 1])) for i, c in enumerate(closed)]
     raw, one = max(raws), max(closed)
     ctx = mp.get_context("spawn")
     with ctx.Pool(2) as pool:
@@ -104,7 +109,7 @@ def bench_sim(n_envs: int = 64, seconds: float = 5.0, coordinator: str = "mcn") 
         "closed_loop_two_cores_steps_per_s": round(both),
         "two_cores_over_one": round(both / one, 3),
         "n_envs_per_process": n_envs,
-        "coordinator": "MCN-sized MLP 512-256-256 (untrained)" if coordinator == "mcn" else "exact bounded LSQ",
+        "coordinator": COORDINATORS[coordinator],
         "cpu_count": os.cpu_count(),
     }
 

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from engine.bench import COORDINATORS
 from engine.learn.config import PPOConfig, TrainConfig
 from engine.options import add_flags, float_range, from_flags, int_range
 from engine.sim.config import EnvConfig
@@ -606,7 +607,7 @@ def command_line() -> CommandLine:
     bs.add_argument("--envs", type=int, default=64, help="environments in the batch")
     bs.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per measurement")
     bs.add_argument(
-        "--coordinator", choices=["mcn", "exact"], default="mcn", help="muscle coordination of the closed loop"
+        "--coordinator", choices=list(COORDINATORS), default="mcn", help="muscle coordination of the closed loop"
     )
     bs.add_argument("--json", action="store_true", help=JSON_HELP)
     bs.set_defaults(fn=cmd_bench_sim)

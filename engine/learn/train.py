@@ -205,7 +205,6 @@ class Trainer:
         self.mcn = load_mcn(saved, replace(own, leak=MCNConfig().leak))
         self.optimiser = torch.optim.Adam(self.model.parameters(), lr=self.ppo.learning_rate)
         self.mcn_optimiser = torch.optim.Adam(self.mcn.parameters(), lr=self.config.mcn_learning_rate)
-        self.average = None  # restarted from the loaded networks
 
     def _widened(self, saved: dict) -> tuple[dict, dict]:
         """A healthy controller's networks widened to this conditioned one's (engine.learn.widen): the
@@ -247,8 +246,8 @@ class Trainer:
             self.mcn_report["init_from"] = str(self.init_from)
         elif fresh and self.config.method == 2:
             self.state.phase = 2
-        if self.config.policy_average and self.average is None:
-            self.average = copy.deepcopy(self.model)
+        if fresh:
+            self._restart_average()
         self._start_pool()
         if self.config.validate_every:
             self.validator = Validator(self.validation, self.config.workers)
@@ -417,8 +416,7 @@ class Trainer:
         best = self.out / "best"
         if (best / "controller.pt").exists():
             self.load_networks(best)
-        if self.config.policy_average:
-            self.average = copy.deepcopy(self.model)
+        self._restart_average()
         self.state.phase = 2
         self.state.best_success = self.state.best_validation = -1.0
         self.log(f"curriculum: method 2 from the best method-1 networks at iteration {self.state.iteration}")
@@ -465,6 +463,11 @@ class Trainer:
             f"{s.curve[-1]['validation_s']:.0f} s"
             + (" - kept" if kept else f"; best {s.best_validation:.3f} at {s.best_validation_iteration}")
         )
+
+    def _restart_average(self) -> None:
+        """With policy_average, start the average from the current networks (a run's start, a curriculum's
+        switch); a resume keeps the checkpoint's."""
+        self.average = copy.deepcopy(self.model) if self.config.policy_average else None
 
     def shipped_policy(self) -> ActorCritic:
         """The networks that are validated, kept and shipped: the averaged ones with policy_average."""

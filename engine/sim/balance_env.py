@@ -95,7 +95,7 @@ class BatchedBalanceEnv:
         self._kv[self.index.actuated_dofs] = self.config.kv
         n = n_envs
         self.sensors = np.zeros((n, self.model.nsensordata))
-        self.ten_J = np.zeros((n, self.model.ten_J_rownnz.sum()))
+        self.ten_J = np.zeros((n, self.model.nJten))
         self.bias = np.zeros((n, nv))
         self.constraint = np.zeros((n, nv))
         self.qpos = np.zeros((n, self.model.nq))

@@ -155,10 +155,14 @@ class ExactCoordinator:
             self._warm[mask] = 0.0
 
 
-def coordinator_features(A: np.ndarray, b: np.ndarray, tau: np.ndarray) -> np.ndarray:
-    """MCN input (N, 6*18 + 6 + 6): A, b and tau, each divided by the torque scale (as MASS does)."""
+def coordinator_features(
+    A: np.ndarray, b: np.ndarray, tau: np.ndarray, moment_support: np.ndarray | None = None
+) -> np.ndarray:
+    """MCN input (N, 6*18 + 6 + 6): A, b and tau, each divided by the torque scale (as MASS does); with
+    moment_support (k,) flat indices into A's (6, 18), only those entries of A: (N, k + 6 + 6)."""
     n = A.shape[0]
-    return np.concatenate([A.reshape(n, -1), b, tau], axis=-1) / TORQUE_SCALE
+    flat = A.reshape(n, -1) if moment_support is None else A.reshape(n, -1)[:, moment_support]
+    return np.concatenate([flat, b, tau], axis=-1) / TORQUE_SCALE
 
 
 MCNOutput = Literal["tanh_relu", "clip"]
@@ -282,12 +286,7 @@ class NetworkCoordinator:
         self._output = net.config.output
 
     def excitations(self, A: np.ndarray, b: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        if self._support is None:
-            features = coordinator_features(A, b, tau)
-        else:
-            n = A.shape[0]
-            features = np.concatenate([A.reshape(n, -1)[:, self._support], b, tau], axis=-1) / TORQUE_SCALE
-        h = torch.from_numpy(features.astype(np.float32))
+        h = torch.from_numpy(coordinator_features(A, b, tau, self._support).astype(np.float32))
         with torch.inference_mode():
             for k, (weight, bias) in enumerate(self._layers):
                 h = torch.addmm(bias, h, weight)

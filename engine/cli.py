@@ -32,6 +32,7 @@ TRAIN_PPO_FLAGS = (
     "epochs",
     "clip",
     "entropy_coef",
+    "min_std",
 )
 """The PPOConfig fields `balance train` takes as flags: the network's shape and action scaling stay fixed, so
 that `--init-from` can load any shipped controller."""

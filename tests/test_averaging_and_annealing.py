@@ -1,14 +1,16 @@
-"""Two ways to keep PPO's last steps from undoing a policy: Polyak averaging of its weights (the averaged
-networks are what a run validates, keeps and ships) and a linearly annealed learning rate."""
+"""Three ways to keep PPO's last steps from undoing a policy: Polyak averaging of its weights (the averaged
+networks are what a run validates, keeps and ships), a linearly annealed learning rate and a floor on the
+policy's SD."""
 
 import copy
 
+import numpy as np
 import pytest
 import torch
 from tiny_training import TINY_PPO, tiny_config
 
 from engine.learn.config import PPOConfig
-from engine.learn.ppo import ActorCritic, learning_rate_at
+from engine.learn.ppo import ActorCritic, learning_rate_at, ppo_update
 from engine.learn.train import CHECKPOINT_FILE, Trainer, average_into, train
 
 
@@ -71,3 +73,32 @@ def test_a_run_steps_its_optimiser_at_the_annealed_rate(tmp_path):
     trainer.run()
     assert [r["learning_rate"] for r in trainer.state.curve] == pytest.approx([1e-4, 2e-5])
     assert trainer.optimiser.param_groups[0]["lr"] == pytest.approx(2e-5)
+
+
+def _sd_after_rewarded_small_actions(min_std: float | None) -> torch.Tensor:
+    """The policy's SD after PPO epochs on actions drawn close to its mean, every one with a positive
+    advantage: the update narrows the Gaussian, as training does once the policy has found its stance."""
+    torch.manual_seed(0)
+    model = ActorCritic(5, 2, (8,), initial_std=0.5)
+    rng = np.random.default_rng(0)
+    obs = rng.standard_normal((256, 5)).astype(np.float32)
+    with torch.no_grad():
+        dist = model.distribution(torch.as_tensor(obs))
+        actions = dist.mean + 0.1 * torch.randn_like(dist.mean)
+        log_prob = dist.log_prob(actions).sum(-1)
+    batch = {
+        "obs": obs,
+        "actions": actions.numpy(),
+        "log_prob": log_prob.numpy(),
+        "advantages": rng.uniform(0.5, 1.5, 256).astype(np.float32),
+        "returns": np.zeros(256, np.float32),
+    }
+    config = PPOConfig(learning_rate=1e-2, minibatch_size=64, epochs=10, min_std=min_std)
+    ppo_update(model, torch.optim.Adam(model.parameters(), lr=config.learning_rate), batch, config, rng)
+    return model.log_std.detach().exp()
+
+
+def test_the_sd_floor_holds_an_update_that_would_narrow_the_policy_below_it():
+    assert float(_sd_after_rewarded_small_actions(None).max()) < 0.47
+    floored = _sd_after_rewarded_small_actions(0.48)
+    torch.testing.assert_close(floored, torch.full((2,), 0.48))

@@ -118,6 +118,8 @@ def test_train_flags_come_from_the_train_config():
     assert bad.returncode == 2 and "--final-learning-rate must be a finite number in [0, 1], got 2" in bad.stderr
     bad = _balance("train", "--method", "1", "--out", "unused", "--policy-average", "1")  # an open bound
     assert bad.returncode == 2 and "--policy-average must be a finite number in [0, 1), got 1" in bad.stderr
+    bad = _balance("train", "--method", "1", "--out", "unused", "--min-std", "0")  # an open lower bound
+    assert bad.returncode == 2 and "--min-std must be a finite number in (0, 2], got 0" in bad.stderr
 
 
 def test_flags_parse_into_the_config_with_its_defaults():

@@ -109,6 +109,10 @@ class PPOConfig:
     """Weight of the value loss."""
     entropy_coef: Annotated[float, Ge(0)] = 0.0
     """Weight of the entropy bonus."""
+    min_std: Annotated[float | None, Interval(gt=0, le=2)] = None
+    """Floor on the policy's action SD (units of the action scale), held after every Adam step; None: no
+    floor. PPO shrinks the SD run after run until the deterministic policy drifts off (method 3's collapse);
+    a floor keeps the exploration that training had when the policy was at its best."""
     max_grad_norm: float = 0.5
     """Gradient-norm clip."""
     hidden: tuple[int, ...] = (256, 256)

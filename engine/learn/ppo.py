@@ -6,9 +6,10 @@ iteration, 10 epochs, clip 0.2, 2x256 policy). Choices the paper leaves open, ma
 - Observations normalised by running mean and variance (clipped at 10 SD), frozen within an iteration.
 - Gaussian policy with a state-independent log-std (initial SD 0.5); the action a is unbounded and the
   environment's target angles are `target_posture + action_scale * a`, clipped to the joint ranges.
-- No entropy bonus (coefficient 0 by default); gradient-norm clipping 0.5 on each network; advantages
-  normalised per minibatch. Rewards are multiplied by `reward_scale` (0.1) before learning so that returns
-  are O(10) and the value network reaches them within a few iterations at Adam 1e-4.
+- No entropy bonus (coefficient 0 by default) and no floor on the SD (`min_std`, off by default);
+  gradient-norm clipping 0.5 on each network; advantages normalised per minibatch. Rewards are
+  multiplied by `reward_scale` (0.1) before learning so that returns are O(10) and the value network
+  reaches them within a few iterations at Adam 1e-4.
 """
 
 from __future__ import annotations
@@ -180,6 +181,9 @@ def ppo_update(
             nn.utils.clip_grad_norm_([*model.policy.parameters(), model.log_std], config.max_grad_norm)
             nn.utils.clip_grad_norm_(model.value.parameters(), config.max_grad_norm)
             optimiser.step()
+            if config.min_std is not None:
+                with torch.no_grad():
+                    model.log_std.clamp_(min=float(np.log(config.min_std)))
             for k, v in losses.items():
                 sums[k] = sums.get(k, 0.0) + v.item()
             count += 1

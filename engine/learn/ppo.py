@@ -159,6 +159,7 @@ def ppo_update(
     """
     tensors = {k: torch.as_tensor(v, dtype=torch.float32) for k, v in batch.items()}
     n = tensors["obs"].shape[0]
+    log_std_floor = None if config.min_std is None else float(np.log(config.min_std))
     sums: dict[str, float] = {}
     count = 0
     for _ in range(config.epochs):
@@ -181,9 +182,9 @@ def ppo_update(
             nn.utils.clip_grad_norm_([*model.policy.parameters(), model.log_std], config.max_grad_norm)
             nn.utils.clip_grad_norm_(model.value.parameters(), config.max_grad_norm)
             optimiser.step()
-            if config.min_std is not None:
+            if log_std_floor is not None:
                 with torch.no_grad():
-                    model.log_std.clamp_(min=float(np.log(config.min_std)))
+                    model.log_std.clamp_(min=log_std_floor)
             for k, v in losses.items():
                 sums[k] = sums.get(k, 0.0) + v.item()
             count += 1

@@ -170,6 +170,11 @@ def cmd_train(args: argparse.Namespace) -> int:
         raise UsageError("--profile trains on one patient, --patient-profiles over many: give one of them")
     if config.init_std is not None and init_from is None:
         raise UsageError("--init-std restarts the exploration of a fine-tune: it needs --init-from")
+    ppo = from_flags(PPOConfig, args, only=TRAIN_PPO_FLAGS)
+    if config.init_std is not None and ppo.min_std is not None and config.init_std < ppo.min_std:
+        raise UsageError(
+            f"--init-std {config.init_std} is below the --min-std floor {ppo.min_std}: give at least the floor"
+        )
     profiles = from_flags(ProfileDistribution, args)
     validation = labelled_paths(args.validation_profile, "--validation-profile", "PROFILE.json")
     if validation and not config.validate_every:
@@ -181,7 +186,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         config,
         resume=args.resume,
         init_from=init_from,
-        ppo=from_flags(PPOConfig, args, only=TRAIN_PPO_FLAGS),
+        ppo=ppo,
         env_config=env_config,
         profile=profile,
         profiles=profiles if config.patient_profiles else None,

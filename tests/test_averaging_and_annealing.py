@@ -3,6 +3,7 @@ networks are what a run validates, keeps and ships), a linearly annealed learnin
 policy's SD."""
 
 import copy
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,6 +13,8 @@ from tiny_training import TINY_PPO, tiny_config
 from engine.learn.config import PPOConfig
 from engine.learn.ppo import ActorCritic, learning_rate_at, ppo_update
 from engine.learn.train import CHECKPOINT_FILE, Trainer, average_into, train
+
+PROJECT = Path(__file__).parents[1]
 
 
 def test_average_into_moves_each_parameter_by_one_minus_the_decay():
@@ -102,3 +105,20 @@ def test_the_sd_floor_holds_an_update_that_would_narrow_the_policy_below_it():
     assert float(_sd_after_rewarded_small_actions(None).max()) < 0.47
     floored = _sd_after_rewarded_small_actions(0.48)
     torch.testing.assert_close(floored, torch.full((2,), 0.48))
+
+
+def test_a_run_starts_its_rollouts_at_the_floor_when_the_loaded_sd_is_below_it(tmp_path):
+    """trained/method1's SD ends near 0.25; a fine-tune with a floor of 0.3 explores at 0.3 from its first
+    rollouts, and its average starts from those networks."""
+    shipped = PROJECT / "trained" / "method1"
+    loaded = Trainer(tmp_path / "plain", tiny_config(method=3), TINY_PPO, init_from=shipped, log=lambda *_: None)
+    loaded.start_networks()
+    assert float(loaded.model.log_std.exp().max()) < 0.3
+    ppo = PPOConfig(**{**TINY_PPO.__dict__, "min_std": 0.3})
+    config = tiny_config(method=3, policy_average=0.9)
+    floored = Trainer(tmp_path / "floored", config, ppo, init_from=shipped, log=lambda *_: None)
+    floored.start_networks()
+    sd = floored.model.log_std.exp()
+    expected = torch.maximum(loaded.model.log_std.exp(), torch.tensor(0.3))
+    torch.testing.assert_close(sd, expected)
+    torch.testing.assert_close(floored.average.log_std.exp(), expected)

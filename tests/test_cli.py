@@ -120,6 +120,9 @@ def test_train_flags_come_from_the_train_config():
     assert bad.returncode == 2 and "--policy-average must be a finite number in [0, 1), got 1" in bad.stderr
     bad = _balance("train", "--method", "1", "--out", "unused", "--min-std", "0")  # an open lower bound
     assert bad.returncode == 2 and "--min-std must be a finite number in (0, 2], got 0" in bad.stderr
+    fine_tune = ("train", "--method", "3", "--out", "unused", "--init-from", "trained/method1")
+    bad = _balance(*fine_tune, "--init-std", "0.05", "--min-std", "0.1")
+    assert bad.returncode == 2 and "--init-std 0.05 is below the --min-std floor 0.1" in bad.stderr
 
 
 def test_flags_parse_into_the_config_with_its_defaults():

@@ -14,6 +14,8 @@ iteration, 10 epochs, clip 0.2, 2x256 policy). Choices the paper leaves open, ma
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import torch
 from torch import nn
@@ -45,6 +47,12 @@ class ActorCritic(nn.Module):
         self.policy = _mlp(obs_dim, hidden, act_dim, 0.01)
         self.value = _mlp(obs_dim, hidden, 1, 1.0)
         self.log_std = nn.Parameter(torch.full((act_dim,), float(np.log(initial_std))))
+
+    def hold_std_floor(self, min_std: float | None) -> None:
+        """Raise any action SD below min_std to it (None: no floor)."""
+        if min_std is not None:
+            with torch.no_grad():
+                self.log_std.clamp_(min=math.log(min_std))
 
     def distribution(self, obs: torch.Tensor) -> torch.distributions.Normal:
         return torch.distributions.Normal(self.policy(obs), self.log_std.exp().expand(obs.shape[0], -1))
@@ -159,7 +167,6 @@ def ppo_update(
     """
     tensors = {k: torch.as_tensor(v, dtype=torch.float32) for k, v in batch.items()}
     n = tensors["obs"].shape[0]
-    log_std_floor = None if config.min_std is None else float(np.log(config.min_std))
     sums: dict[str, float] = {}
     count = 0
     for _ in range(config.epochs):
@@ -182,9 +189,7 @@ def ppo_update(
             nn.utils.clip_grad_norm_([*model.policy.parameters(), model.log_std], config.max_grad_norm)
             nn.utils.clip_grad_norm_(model.value.parameters(), config.max_grad_norm)
             optimiser.step()
-            if log_std_floor is not None:
-                with torch.no_grad():
-                    model.log_std.clamp_(min=log_std_floor)
+            model.hold_std_floor(config.min_std)
             for k, v in losses.items():
                 sums[k] = sums.get(k, 0.0) + v.item()
             count += 1

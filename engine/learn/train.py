@@ -231,23 +231,30 @@ class Trainer:
         self._stop = True
         self.log("stop requested: finishing this iteration and checkpointing")
 
-    def run(self) -> TrainState:
-        signal.signal(signal.SIGTERM, self.request_stop)
-        signal.signal(signal.SIGINT, self.request_stop)
-        (self.out / STOP_FILE).unlink(missing_ok=True)  # a stop file left by the previous run
-        self.state.commits.append(git_commit())
-        fresh = self.state.iteration == 0
-        if fresh and self.init_from is not None:
+    def start_networks(self) -> None:
+        """Set up a run's first iteration: load init_from's networks (and restart their SD at init_std), pick
+        the phase, raise the SD to min_std so that the first rollouts already explore at the floor, and start
+        the policy average from these networks."""
+        if self.init_from is not None:
             self.load_networks(self.init_from)
             if self.config.init_std is not None:
                 with torch.no_grad():
                     self.model.log_std.fill_(float(np.log(self.config.init_std)))
             self.state.phase = 2
             self.mcn_report["init_from"] = str(self.init_from)
-        elif fresh and self.config.method == 2:
+        elif self.config.method == 2:
             self.state.phase = 2
+        self.model.hold_std_floor(self.ppo.min_std)
+        self._restart_average()
+
+    def run(self) -> TrainState:
+        signal.signal(signal.SIGTERM, self.request_stop)
+        signal.signal(signal.SIGINT, self.request_stop)
+        (self.out / STOP_FILE).unlink(missing_ok=True)  # a stop file left by the previous run
+        self.state.commits.append(git_commit())
+        fresh = self.state.iteration == 0
         if fresh:
-            self._restart_average()
+            self.start_networks()
         self._start_pool()
         if self.config.validate_every:
             self.validator = Validator(self.validation, self.config.workers)

@@ -312,6 +312,22 @@ def cmd_conditions(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_outcomes(args: argparse.Namespace) -> int:
+    from engine.analyses.outcomes import outcome_overlap, read_trials
+    from engine.model.constants import upright_omega
+
+    paths = labelled_paths(args.trials, "--trials", "DIR/trials.csv")
+    for label, path in paths.items():
+        if not path.is_file():
+            raise UsageError(f"--trials {label}: {path} is not a file")
+    try:
+        result = outcome_overlap({label: read_trials(path) for label, path in paths.items()}, upright_omega())
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    _print(result, args.json)
+    return 0
+
+
 def cmd_dose_response(args: argparse.Namespace) -> int:
     from engine.analyses.dose_response import dose_response, write_dose_response
 
@@ -594,6 +610,17 @@ def command_line() -> CommandLine:
     cd.add_argument("--out", required=True, help="output directory (condition.json, condition.html)")
     cd.add_argument("--json", action="store_true", help=JSON_HELP)
     cd.set_defaults(fn=cmd_conditions)
+
+    oc = sub.add_parser(
+        "outcomes",
+        help="several controllers' trials on the same initial states, state by state: recovered by all, by any, "
+        "by one and not another, and the failures' XcoM against the LIP limits",
+    )
+    oc.add_argument(
+        "--trials", action="append", required=True, help="LABEL=DIR/trials.csv (repeatable; matched sampling)"
+    )
+    oc.add_argument("--json", action="store_true", help=JSON_HELP)
+    oc.set_defaults(fn=cmd_outcomes)
 
     dr = sub.add_parser(
         "dose-response",

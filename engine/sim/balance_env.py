@@ -417,7 +417,7 @@ class BatchedBalanceEnv:
         return np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
 
     def com_state(self) -> np.ndarray:
-        """(N, 2): COM x relative to the mean ankle... see `com_relative_x`, and COM x velocity."""
+        """(N, 2): COM x relative to the mean x of the two ankle joints (m), and COM x velocity (m/s)."""
         ix = self.index
         return np.stack(
             [self.sensors[:, ix.sensor_com_pos.start] - self.ankle_x(), self.sensors[:, ix.sensor_com_vel.start]],

@@ -313,15 +313,16 @@ def cmd_conditions(args: argparse.Namespace) -> int:
 
 
 def cmd_outcomes(args: argparse.Namespace) -> int:
-    from engine.analyses.outcomes import outcome_overlap, read_trials
+    from engine.analyses.outcomes import outcome_overlap
     from engine.model.constants import upright_omega
+    from engine.region.run import read_trials_csv
 
     paths = labelled_paths(args.trials, "--trials", "DIR/trials.csv")
     for label, path in paths.items():
         if not path.is_file():
             raise UsageError(f"--trials {label}: {path} is not a file")
     try:
-        result = outcome_overlap({label: read_trials(path) for label, path in paths.items()}, upright_omega())
+        result = outcome_overlap({label: read_trials_csv(path) for label, path in paths.items()}, upright_omega())
     except ValueError as e:
         raise UsageError(str(e)) from None
     _print(result, args.json)

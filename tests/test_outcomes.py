@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from engine.analyses.outcomes import outcome_overlap, read_trials
+from engine.analyses.outcomes import outcome_overlap
 from engine.model.constants import upright_omega
+from engine.region.run import read_trials_csv as read_trials
 
 ROOT = Path(__file__).parents[1]
 TRIALS = {
@@ -36,6 +37,11 @@ def test_the_shipped_controllers_outcomes_side_by_side(shipped):
     assert (shipped["recovered_by_all"], shipped["recovered_by_any"], shipped["inside_lip_limits"]) == (677, 774, 827)
     pairs = {(p["a"], p["b"]): p["states"] for p in shipped["recovered_by_a_not_b"]}
     assert pairs["lqr", "method3"] == 38 and pairs["method3", "lqr"] == 12
+    by_pair = {(p["a"], p["b"]): p for p in shipped["recovered_by_a_not_b"]}
+    lqr_only, method3_only = by_pair["lqr", "method3"], by_pair["method3", "lqr"]
+    assert np.round(lqr_only["xcom_quartiles_m"], 3).tolist() == [-0.060, -0.051, -0.044, -0.026]
+    assert lqr_only["b_ended_by"] == {"fall": 27, "slide": 11} and method3_only["b_ended_by"] == {"lift": 12}
+    assert np.round(method3_only["xcom_quartiles_m"][::3], 3).tolist() == [-0.031, 0.008]
     # Each success count is what it shares with another plus what it alone of the two recovers.
     both = shipped["controllers"]["method3"]["successes"] - pairs["method3", "lqr"]
     assert both + pairs["lqr", "method3"] == shipped["controllers"]["lqr"]["successes"]
@@ -70,3 +76,5 @@ def test_trials_of_other_states_are_refused():
         cwd=ROOT,
     )
     assert out.returncode == 2 and "--trials x: missing is not a file" in out.stderr
+    with pytest.raises(ValueError, match=r"not a trials\.csv"):
+        read_trials(ROOT / "trained/method2/curve.csv")

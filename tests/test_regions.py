@@ -13,7 +13,7 @@ from engine.learn.controller import load_controller
 from engine.region.adaptive import AdaptiveConfig
 from engine.region.geometry import alpha_shape, area_by_velocity_sign, iou, zero_velocity_range
 from engine.region.margins import RegionMargin, exact_signed_distance, margins_of_stability, trajectory_summary
-from engine.region.run import compute_region, trials_csv, write_region
+from engine.region.run import compute_region, read_trials_csv, trials_csv, write_region
 from engine.sim.balance_env import TERMINATION_REASONS
 from engine.sim.profiles import MuscleProfile
 from engine.sim.rsi import REFERENCE_ANKLE_RAD
@@ -140,6 +140,9 @@ def test_small_adaptive_run(tmp_path):
     paths = write_region(tmp_path, result)
     assert paths["trials"].read_bytes() == trials_csv(result["trials"]).replace("\n", "\r\n").encode()
     assert len(trials_csv(result["trials"]).splitlines()) == 1 + 17
+    read_back = read_trials_csv(paths["trials"])  # the reader of `balance outcomes`
+    assert np.array_equal(read_back["success"], result["trials"].success)
+    assert np.allclose(read_back["com_x_m"], result["trials"].initial_com[:, 0], atol=5e-7)
     data = json.loads(paths["json"].read_text())
     assert data["figures"]["trials"] == 1 + 16  # the rest trial that places the centre, then 8 rays x 2 rounds
     assert data["polygons"]["adaptive"]["type"] == "Polygon"

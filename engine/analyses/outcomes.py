@@ -10,8 +10,7 @@ recovered without a step in that model.
 
 from __future__ import annotations
 
-import csv
-from pathlib import Path
+from collections import Counter
 
 import numpy as np
 
@@ -19,20 +18,6 @@ from engine.region.margins import HEEL_M, TOE_M, xcom
 
 STATE_COLUMNS = ("initial_ankle_rad", "initial_ankle_velocity_rad_s")
 """The columns that identify a trial's initial state."""
-
-
-def read_trials(path: str | Path) -> dict[str, np.ndarray]:
-    """A trials.csv as arrays (N,): the initial ankle state, the initial COM state (`com_x_m`, `com_v_m_s`),
-    `success` (bool) and `reason`."""
-    with Path(path).open(newline="") as f:
-        rows = list(csv.DictReader(f))
-    if not rows:
-        raise ValueError(f"{path}: no trials")
-    floats = (*STATE_COLUMNS, "com_x_m", "com_v_m_s")
-    trials = {name: np.array([float(r[name]) for r in rows]) for name in floats}
-    trials["success"] = np.array([r["success"] == "1" for r in rows])
-    trials["reason"] = np.array([r["reason"] for r in rows])
-    return trials
 
 
 def _same_states(trials: dict[str, dict[str, np.ndarray]]) -> None:
@@ -51,12 +36,14 @@ def _same_states(trials: dict[str, dict[str, np.ndarray]]) -> None:
 def outcome_overlap(
     trials: dict[str, dict[str, np.ndarray]], omega: float, heel: float = HEEL_M, toe: float = TOE_M
 ) -> dict:
-    """Outcomes of controllers (label: read_trials) on the same states, with omega (1/s) for the XcoM.
+    """Outcomes of controllers (label: engine.region.run.read_trials_csv) on the same states, with omega
+    (1/s) for the XcoM.
 
     Returns per controller its successes, the most forward XcoM of its failures and the most backward of
     its successes (m); the states every one and at least one recovers; those inside the LIP limits
     (heel <= XcoM <= toe); the XcoM range of the states; and for each ordered pair (a, b) the states a
-    recovers and b does not. Raises ValueError when the trials are not of the same initial states."""
+    recovers and b does not, with their XcoM quartiles (min, 25%, 75%, max; m) and b's termination
+    reasons on them. Raises ValueError when the trials are not of the same initial states."""
     if len(trials) < 2:
         raise ValueError("outcomes compare at least two controllers")
     _same_states(trials)
@@ -81,9 +68,12 @@ def outcome_overlap(
         "lip_limits_m": {"heel": heel, "toe": toe},
         "xcom_range_m": [float(x.min()), float(x.max())],
         "recovered_by_a_not_b": [
-            {"a": a, "b": b, "states": int((success[a] & ~success[b]).sum())}
-            for a in success
-            for b in success
-            if a != b
+            _a_not_b(a, b, success[a] & ~success[b], x, trials[b]["reason"]) for a in success for b in success if a != b
         ],
     }
+
+
+def _a_not_b(a: str, b: str, states: np.ndarray, x: np.ndarray, b_reasons: np.ndarray) -> dict:
+    quartiles = np.percentile(x[states], [0, 25, 75, 100]).tolist() if states.any() else None
+    reasons = Counter(b_reasons[states].tolist())
+    return {"a": a, "b": b, "states": int(states.sum()), "xcom_quartiles_m": quartiles, "b_ended_by": dict(reasons)}

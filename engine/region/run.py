@@ -15,6 +15,8 @@ from dataclasses import asdict
 from functools import partial
 from pathlib import Path
 
+import numpy as np
+
 from engine.learn.controller import profile_adaptation
 from engine.model.constants import upright_omega
 from engine.provenance import controller_hash, git_commit, model_hash
@@ -148,6 +150,20 @@ TRIAL_COLUMNS = (
     "reason",
     "end_time_s",
 )
+
+
+def read_trials_csv(path: str | Path) -> dict[str, np.ndarray]:
+    """A trials.csv of write_trials_csv as arrays (N,) by TRIAL_COLUMNS: `success` bool, `reason` str, the
+    rest float. Raises ValueError naming the file when its header is not TRIAL_COLUMNS or it has no trials."""
+    with Path(path).open(newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows or tuple(rows[0]) != TRIAL_COLUMNS:
+        raise ValueError(f"{path}: not a trials.csv (its columns must be {', '.join(TRIAL_COLUMNS)})")
+    if len(rows) == 1:
+        raise ValueError(f"{path}: no trials")
+    columns = dict(zip(TRIAL_COLUMNS, zip(*rows[1:], strict=True), strict=True))
+    trials = {name: np.array(v, dtype=float) for name, v in columns.items() if name not in ("success", "reason")}
+    return trials | {"success": np.array(columns["success"]) == "1", "reason": np.array(columns["reason"])}
 
 
 def write_trials_csv(path: Path, trials: TrialBatch) -> None:

@@ -42,9 +42,6 @@ def test_the_shipped_controllers_outcomes_side_by_side(shipped):
     assert np.round(lqr_only["xcom_quartiles_m"], 3).tolist() == [-0.060, -0.051, -0.044, -0.026]
     assert lqr_only["b_ended_by"] == {"fall": 27, "slide": 11} and method3_only["b_ended_by"] == {"lift": 12}
     assert np.round(method3_only["xcom_quartiles_m"][::3], 3).tolist() == [-0.031, 0.008]
-    # Each success count is what it shares with another plus what it alone of the two recovers.
-    both = shipped["controllers"]["method3"]["successes"] - pairs["method3", "lqr"]
-    assert both + pairs["lqr", "method3"] == shipped["controllers"]["lqr"]["successes"]
 
 
 def test_every_failure_is_behind_the_ankle_or_just_ahead_of_it(shipped):

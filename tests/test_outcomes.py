@@ -31,17 +31,17 @@ def test_the_shipped_controllers_outcomes_side_by_side(shipped):
     assert {k: v["successes"] for k, v in shipped["controllers"].items()} == {
         "method1": 684,
         "method2": 752,
-        "method3": 735,
+        "method3": 753,
         "lqr": 761,
     }
-    assert (shipped["recovered_by_all"], shipped["recovered_by_any"], shipped["inside_lip_limits"]) == (677, 774, 827)
+    assert (shipped["recovered_by_all"], shipped["recovered_by_any"], shipped["inside_lip_limits"]) == (680, 771, 827)
     pairs = {(p["a"], p["b"]): p["states"] for p in shipped["recovered_by_a_not_b"]}
-    assert pairs["lqr", "method3"] == 38 and pairs["method3", "lqr"] == 12
+    assert pairs["lqr", "method3"] == 16 and pairs["method3", "lqr"] == 8
     by_pair = {(p["a"], p["b"]): p for p in shipped["recovered_by_a_not_b"]}
     lqr_only, method3_only = by_pair["lqr", "method3"], by_pair["method3", "lqr"]
-    assert np.round(lqr_only["xcom_quartiles_m"], 3).tolist() == [-0.060, -0.051, -0.044, -0.026]
-    assert lqr_only["b_ended_by"] == {"fall": 27, "slide": 11} and method3_only["b_ended_by"] == {"lift": 12}
-    assert np.round(method3_only["xcom_quartiles_m"][::3], 3).tolist() == [-0.031, 0.008]
+    assert np.round(lqr_only["xcom_quartiles_m"], 3).tolist() == [-0.056, -0.051, -0.045, -0.040]
+    assert lqr_only["b_ended_by"] == {"lift": 16} and method3_only["b_ended_by"] == {"lift": 8}
+    assert np.round(method3_only["xcom_quartiles_m"][::3], 3).tolist() == [-0.026, 0.008]
 
 
 def test_every_failure_is_behind_the_ankle_or_just_ahead_of_it(shipped):

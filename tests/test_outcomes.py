@@ -10,7 +10,7 @@ import pytest
 
 from engine.analyses.outcomes import outcome_overlap
 from engine.model.constants import upright_omega
-from engine.region.run import read_trials_csv as read_trials
+from engine.region.run import read_trials_csv
 
 ROOT = Path(__file__).parents[1]
 TRIALS = {
@@ -23,7 +23,7 @@ TRIALS = {
 
 @pytest.fixture(scope="module")
 def shipped() -> dict:
-    return outcome_overlap({label: read_trials(path) for label, path in TRIALS.items()}, upright_omega())
+    return outcome_overlap({label: read_trials_csv(path) for label, path in TRIALS.items()}, upright_omega())
 
 
 def test_the_shipped_controllers_outcomes_side_by_side(shipped):
@@ -52,7 +52,7 @@ def test_every_failure_is_behind_the_ankle_or_just_ahead_of_it(shipped):
 
 
 def test_the_xcom_uses_the_com_state_of_the_csv():
-    trials = read_trials(TRIALS["method2"])
+    trials = read_trials_csv(TRIALS["method2"])
     omega = upright_omega()
     x = trials["com_x_m"] + trials["com_v_m_s"] / omega
     result = outcome_overlap({"a": trials, "b": trials}, omega)
@@ -64,7 +64,7 @@ def test_the_xcom_uses_the_com_state_of_the_csv():
 def test_trials_of_other_states_are_refused():
     adaptive = ROOT / "trained/method1/adaptive/trials.csv"  # 241 chosen states, not the 1000 random ones
     with pytest.raises(ValueError, match="not the initial states of method2"):
-        outcome_overlap({"method2": read_trials(TRIALS["method2"]), "adaptive": read_trials(adaptive)}, 3.15)
+        outcome_overlap({"method2": read_trials_csv(TRIALS["method2"]), "adaptive": read_trials_csv(adaptive)}, 3.15)
     command = ["outcomes", "--trials", f"m2={TRIALS['method2']}", "--trials", "x=missing"]
     out = subprocess.run(
         [sys.executable, "-m", "engine.cli", *command],
@@ -74,4 +74,4 @@ def test_trials_of_other_states_are_refused():
     )
     assert out.returncode == 2 and "--trials x: missing is not a file" in out.stderr
     with pytest.raises(ValueError, match=r"not a trials\.csv"):
-        read_trials(ROOT / "trained/method2/curve.csv")
+        read_trials_csv(ROOT / "trained/method2/curve.csv")

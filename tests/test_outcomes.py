@@ -30,11 +30,11 @@ def test_the_shipped_controllers_outcomes_side_by_side(shipped):
     """The figures of docs/results.md, "Where the test states are lost"."""
     assert {k: v["successes"] for k, v in shipped["controllers"].items()} == {
         "method1": 684,
-        "method2": 752,
+        "method2": 756,
         "method3": 753,
         "lqr": 761,
     }
-    assert (shipped["recovered_by_all"], shipped["recovered_by_any"], shipped["inside_lip_limits"]) == (680, 771, 827)
+    assert (shipped["recovered_by_all"], shipped["recovered_by_any"], shipped["inside_lip_limits"]) == (680, 774, 827)
     pairs = {(p["a"], p["b"]): p["states"] for p in shipped["recovered_by_a_not_b"]}
     assert pairs["lqr", "method3"] == 16 and pairs["method3", "lqr"] == 8
     by_pair = {(p["a"], p["b"]): p for p in shipped["recovered_by_a_not_b"]}

@@ -159,13 +159,18 @@ def _parse_choice(text: str, name: str, choices: tuple[str, ...]) -> str:
 
 
 def int_range(lo: int, hi: int, name: str) -> Callable[[str], int]:
-    """An argparse type for an integer in [lo, hi]."""
-    return parse_number(Option(name, int, None, "", ge=lo, le=hi))
+    """An argparse type for an integer in [lo, hi]; `name` is the flag ("--workers") its errors name."""
+    return parse_number(Option(_field_name(name), int, None, "", ge=lo, le=hi))
 
 
 def float_range(lo: float, hi: float, name: str) -> Callable[[str], float]:
-    """An argparse type for a finite number in [lo, hi]."""
-    return parse_number(Option(name, float, None, "", ge=lo, le=hi))
+    """An argparse type for a finite number in [lo, hi]; `name` is the flag ("--seconds") its errors name."""
+    return parse_number(Option(_field_name(name), float, None, "", ge=lo, le=hi))
+
+
+def _field_name(flag: str) -> str:
+    """The field name of a flag, "ray_workers" for "--ray-workers", so that `Option.flag` gives the flag back."""
+    return flag.removeprefix("--").replace("-", "_")
 
 
 def add_flags(

@@ -47,13 +47,36 @@ def test_simulate_writes_time_series_and_html(tmp_path):
     assert '<script src="http' not in html
 
 
+def _error_line(out: subprocess.CompletedProcess) -> str:
+    assert out.returncode == 2, out.stderr
+    return out.stderr.rstrip("\n").splitlines()[-1]
+
+
 def test_simulate_rejects_out_of_range_input(tmp_path):
+    # The whole line, so that the flag is named once and with its two dashes (not "----ankle-deg").
     out = _balance("simulate", "--ankle-deg", "95", "--out", str(tmp_path))
-    assert out.returncode == 2
-    assert "--ankle-deg must be a finite number in [-40, 40]" in out.stderr
+    assert _error_line(out) == (
+        "balance simulate: error: argument --ankle-deg: --ankle-deg must be a finite number in [-40, 40], got 95"
+    )
     assert not any(tmp_path.iterdir())
     out = _balance("simulate", "--ankle-deg", "nan", "--out", str(tmp_path))
-    assert out.returncode == 2 and "--ankle-deg" in out.stderr
+    assert _error_line(out) == (
+        "balance simulate: error: argument --ankle-deg: --ankle-deg must be a finite number in [-40, 40], got nan"
+    )
+    out = _balance("region", "--controller", "baseline", "--workers", "0", "--out", str(tmp_path))
+    assert _error_line(out) == (
+        "balance region: error: argument --workers: --workers must be an integer in [1, 64], got 0"
+    )
+    # The service's commands take the same range types.
+    serve = subprocess.run(
+        [sys.executable, "-m", "app.cli", "serve", "--port", "70000"], capture_output=True, text=True, cwd=ROOT
+    )
+    assert _error_line(serve) == (
+        "balance serve: error: argument --port: --port must be an integer in [1, 65535], got 70000"
+    )
+    assert not any(tmp_path.iterdir())
+
+
 
 
 def _activations(directory: Path) -> list[list[float]]:

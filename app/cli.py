@@ -51,19 +51,37 @@ def cmd_serve(args: argparse.Namespace) -> int:
     # uvicorn shuts down on SIGTERM and then re-raises it with the handler it found; the default one would
     # kill this process before the workers are stopped, so the handler found is one that unwinds instead.
     signal.signal(signal.SIGTERM, _exit_on_signal)
+    status = 0
     try:
         uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="info")
-    except SystemExit:
-        pass
+    except _Stopped:
+        pass  # SIGTERM: a requested shutdown (uvicorn, if it was up, has closed its connections), not a failure
+    except SystemExit as e:
+        # uvicorn's own exit, after it logged why: 3 when it could not start (the port taken, the app's
+        # start-up failed).
+        status = _exit_status(e.code)
+        if status:
+            print(f"balance serve: error: the server stopped with exit status {status}", file=sys.stderr, flush=True)
     finally:
         supervisor.stop()  # SIGTERM: each worker stops its running job (re-queued) and exits
         if backfill.is_alive():
             backfill.terminate()
-    return 0
+    return status
+
+
+class _Stopped(SystemExit):
+    """SIGTERM's unwinding of `balance serve`, told apart from uvicorn's `sys.exit` on a failure."""
 
 
 def _exit_on_signal(signum: int, _frame) -> None:
-    raise SystemExit(128 + signum)
+    raise _Stopped(128 + signum)
+
+
+def _exit_status(code: object) -> int:
+    """The exit status of `sys.exit(code)`: the number, 0 for None, 1 for a message."""
+    if code is None:
+        return 0
+    return code if isinstance(code, int) else 1
 
 
 def cmd_worker(args: argparse.Namespace) -> int:

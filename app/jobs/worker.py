@@ -20,7 +20,7 @@ from sqlalchemy.exc import TimeoutError as PoolTimeout
 from app.core.config import Settings
 from app.db import Database
 from app.jobs import queue
-from app.jobs.executor import Executor, LocalExecutor, Outcome, client_error
+from app.jobs.executor import Executor, JobHandle, LocalExecutor, Outcome, client_error
 from app.jobs.results import JobOutcomeError, store_outcome
 from app.models import Job
 
@@ -120,10 +120,12 @@ class Worker:
                 ran = self.run_once()
                 self.backoff.reset()
             except Exception as e:
-                if not transient(e):
-                    log.exception("worker %s: unexpected error; going on after a pause", self.id)
                 delay = self.backoff.next()
-                log.warning("worker %s: database error (%s); next try in %.1f s", self.id, type(e).__name__, delay)
+                what = "database error" if isinstance(e, SQLAlchemyError) else "unexpected error"
+                if transient(e):
+                    log.warning("worker %s: %s (%s); next try in %.1f s", self.id, what, type(e).__name__, delay)
+                else:
+                    log.exception("worker %s: %s (%s); next try in %.1f s", self.id, what, type(e).__name__, delay)
                 self.sleep(delay)
                 continue
             if ran:
@@ -150,8 +152,24 @@ class Worker:
         return True
 
     def run_job(self, job: Job) -> None:
+        """Run the job to its outcome. A database error goes up to `run_forever`, which waits it out (the job
+        is reaped and run again once its lease lapses); any other error of this process fails the job, which
+        another run would only repeat."""
+        handle: JobHandle | None = None
+        try:
+            handle = self.executor.start(job.kind, job.params)
+            self.follow(job, handle)
+        except Exception as e:
+            if handle is not None:
+                handle.terminate()  # this worker no longer follows the job: nothing may go on running it
+            if isinstance(e, SQLAlchemyError):
+                raise
+            log.exception("job %s: unexpected error in the worker (%s); the job fails", job.id, type(e).__name__)
+            self.record(job, "failed", None, client_error(e))
+
+    def follow(self, job: Job, handle: JobHandle) -> None:
+        """Poll the running job, renew its lease, pass on a cancel, and record its outcome."""
         s = self.settings
-        handle = self.executor.start(job.kind, job.params)
         tracker = ProgressTracker()
         next_beat = 0.0
         cancel_deadline: float | None = None

@@ -27,7 +27,7 @@ from app.core.config import Settings, get_settings
 from app.core.errors import InputError, NotFoundError, QuotaError
 from app.core.lookups import LookupCache
 from app.db import Database
-from app.web import csrf, pages, recording_pages, subject_pages, visit_pages
+from app.web import artefact_pages, csrf, pages, recording_pages, subject_pages, visit_pages
 
 API_PREFIX = "/api/v1"
 
@@ -76,7 +76,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(api_router())
     csrf.install(pages.templates)
     # /subjects/new before /subjects/{id}; every dashboard POST goes through the CSRF check
-    include_dashboard(app, subject_pages.router, pages.router, visit_pages.router, recording_pages.router)
+    include_dashboard(
+        app, subject_pages.router, pages.router, visit_pages.router, recording_pages.router, artefact_pages.router
+    )
     docs.install(app)
     openapi.install(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)

@@ -268,7 +268,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     from engine.analyses.paper_report import paper_report
 
     result = paper_report(args.controller, Path(args.out), labelled_paths(args.region), args.seed, args.successes)
-    _print({"out": str(Path(args.out) / "report.html"), "leans": result["leans"]}, args.json)
+    _print({"out": str(Path(args.out) / "report.json"), "leans": result["leans"]}, args.json)
     return 0
 
 
@@ -307,7 +307,7 @@ def cmd_conditions(args: argparse.Namespace) -> int:
         result = condition_result(args.title, regions, healthy, retrained)
     except ValueError as e:
         raise UsageError(str(e)) from None
-    paths = write_condition(Path(args.out), result, regions)
+    paths = write_condition(Path(args.out), result, labelled_paths(args.region))
     _print({"rows": result["rows"], **{k: str(v) for k, v in paths.items()}}, args.json)
     return 0
 
@@ -335,8 +335,18 @@ def cmd_dose_response(args: argparse.Namespace) -> int:
     result = dose_response(args.controller, args.trials, args.seed, args.workers, progress=_stderr)
     out = Path(args.out)
     write_dose_response(out, result)
-    (out / "dose_response.json").write_text(json.dumps(result, indent=2))
     _print({"out": str(out), "shrink_onset": result["shrink_onset"]}, args.json)
+    return 0
+
+
+def cmd_page(args: argparse.Namespace) -> int:
+    from engine.pages.draw import write_page
+
+    try:
+        page = write_page(Path(args.path), Path(args.out) if args.out else None)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    _print({"page": str(page)}, args.json)
     return 0
 
 
@@ -460,7 +470,7 @@ def command_line() -> CommandLine:
     ma.add_argument("--json", action="store_true", help=JSON_HELP)
     ma.set_defaults(fn=cmd_model_moment_arms)
 
-    sim = sub.add_parser("simulate", help="one trial of a controller, written as CSV and HTML")
+    sim = sub.add_parser("simulate", help="one trial of a controller, written as CSV and an OpenSim .mot")
     sim.add_argument(
         "--ankle-deg",
         type=float_range(-40, 40, "--ankle-deg"),
@@ -494,7 +504,7 @@ def command_line() -> CommandLine:
         "--profile", help="JSON muscle profile of a subject (strength and time-constant scales); healthy by default"
     )
     sim.add_argument(
-        "--out", required=True, help="output directory (com.csv, joints.csv, joints.mot, activations.csv, trial.html)"
+        "--out", required=True, help="output directory (com.csv, joints.csv, joints.mot, activations.csv)"
     )
     sim.add_argument("--json", action="store_true", help=JSON_HELP)
     sim.set_defaults(fn=cmd_simulate)
@@ -560,13 +570,13 @@ def command_line() -> CommandLine:
     )
     rg.add_argument("--workers", type=int_range(1, 64, "--workers"), default=2, help="simulation processes, in [1, 64]")
     ray_option(rg, "trials")
-    rg.add_argument("--out", required=True, help="output directory (region.json, trials.csv, region.html)")
+    rg.add_argument("--out", required=True, help="output directory (region.json, trials.csv)")
     rg.add_argument("--json", action="store_true", help=JSON_HELP)
     rg.set_defaults(fn=cmd_region)
 
-    rp = sub.add_parser("report", help="the paper's analyses for a controller, as one HTML page")
+    rp = sub.add_parser("report", help="the paper's analyses for a controller (report.json)")
     rp.add_argument("--controller", required=True, help="trained/NAME, 'baseline' or 'lqr' (the classical controller)")
-    rp.add_argument("--out", required=True, help="output directory of report.html")
+    rp.add_argument("--out", required=True, help="output directory of report.json")
     rp.add_argument("--region", action="append", help="LABEL=DIR/region.json, e.g. method_1=regions/m1/region.json")
     rp.add_argument(
         "--successes",
@@ -608,7 +618,7 @@ def command_line() -> CommandLine:
     cd.add_argument("--healthy", required=True, help="label of the healthy reference region")
     cd.add_argument("--retrained", help="label of the controller retrained on the condition (IoU against it)")
     cd.add_argument("--title", required=True, help="page title, e.g. 'All muscles 30%% weaker'")
-    cd.add_argument("--out", required=True, help="output directory (condition.json, condition.html)")
+    cd.add_argument("--out", required=True, help="output directory (condition.json, condition.md)")
     cd.add_argument("--json", action="store_true", help=JSON_HELP)
     cd.set_defaults(fn=cmd_conditions)
 
@@ -632,9 +642,17 @@ def command_line() -> CommandLine:
     dr.add_argument("--trials", type=int_range(10, 100_000, "--trials"), default=500, help="per region (default: 500)")
     dr.add_argument("--seed", type=int, default=0, help="seed of the initial states (default: 0)")
     dr.add_argument("--workers", type=int_range(1, 64, "--workers"), default=2, help="processes (default: 2)")
-    dr.add_argument("--out", required=True, help="output directory (dose_response.json, dose_response.html)")
+    dr.add_argument("--out", required=True, help="output directory (dose_response.json)")
     dr.add_argument("--json", action="store_true", help=JSON_HELP)
     dr.set_defaults(fn=cmd_dose_response)
+
+    pg = sub.add_parser("page", help="draw the HTML page of a data file (region, curve, condition, report, ...)")
+    pg.add_argument(
+        "path", help="region.json, curve.csv, condition.json, dose_response.json, report.json, com.csv or their dir"
+    )
+    pg.add_argument("--out", help="the page's path (default: beside the data, e.g. region.html)")
+    pg.add_argument("--json", action="store_true", help=JSON_HELP)
+    pg.set_defaults(fn=cmd_page)
 
     bench = sub.add_parser("bench", help="benchmarks").add_subparsers(dest="bench_command", required=True)
     bs = bench.add_parser("sim", help="physics throughput, open and closed loop, one and two cores")

@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from engine.pages.document import PLOTLY_ASSET
+
 ROOT = Path(__file__).parents[1]
 
 
@@ -30,7 +32,7 @@ def test_model_report_json():
         assert key in report
 
 
-def test_simulate_writes_time_series_and_html(tmp_path):
+def test_simulate_writes_time_series_and_its_page_draws_from_them(tmp_path):
     out = _balance("simulate", "--ankle-deg", "5", "--seconds", "0.5", "--out", str(tmp_path), "--json")
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout)
@@ -42,9 +44,11 @@ def test_simulate_writes_time_series_and_html(tmp_path):
     with (tmp_path / "activations.csv").open() as f:
         header = next(csv.reader(f))
     assert len(header) == 19 and "soleus_r" in header
+    assert not list(tmp_path.glob("*.html"))
+    assert _balance("page", str(tmp_path)).returncode == 0
     html = (tmp_path / "trial.html").read_text()
-    assert "Plotly.newPlot" in html and len(html) > 1_000_000  # plotly.js is inlined
-    assert '<script src="http' not in html
+    assert "Plotly.newPlot" in html and len(html) < 1_000_000  # plotly.js beside it, not inlined
+    assert '<script src="http' not in html and (tmp_path / PLOTLY_ASSET).is_file()
 
 
 def _error_line(out: subprocess.CompletedProcess) -> str:
@@ -77,8 +81,6 @@ def test_simulate_rejects_out_of_range_input(tmp_path):
     assert not any(tmp_path.iterdir())
 
 
-
-
 def _activations(directory: Path) -> list[list[float]]:
     with (directory / "activations.csv").open() as f:
         return [[float(v) for v in row[1:]] for row in list(csv.reader(f))[1:]]
@@ -100,7 +102,7 @@ def test_simulate_a_trained_controller_with_its_mcn_or_the_exact_coordinator(tmp
     # to the exact solution (the second generation's MCN tracks it within about 0.005 RMS).
     difference = max(abs(a - b) for a, b in zip(mcn_act[1], exact_act[1], strict=True))
     assert 1e-4 < difference < 0.05
-    assert "method1, exact coordination" in (tmp_path / "exact" / "trial.html").read_text()
+    assert "method1, exact coordination" in (tmp_path / "exact" / "joints.mot").read_text()
 
 
 def test_simulate_names_a_missing_controller_and_a_coordinator_it_lacks(tmp_path):

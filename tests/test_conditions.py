@@ -8,6 +8,8 @@ from pathlib import Path
 import pytest
 
 from engine.analyses.conditions import condition_result, read_region, write_condition
+from engine.pages.document import PLOTLY_ASSET
+from engine.pages.draw import draw_page
 
 TRAINED = Path(__file__).parents[1] / "trained"
 HEALTHY = TRAINED / "method1" / "profiles" / "healthy" / "region.json"
@@ -30,9 +32,10 @@ def test_a_condition_page_measures_each_region_against_the_healthy_one(tmp_path)
     assert 0.0 < slow["pbr_iou_with_retrained"] < 1.0
     reach = regions["weak"]["figures"]["br_zero_velocity"]
     assert weak["br_reach"]["forward_cm"] == pytest.approx(100 * reach["x_max_m"])
-    paths = write_condition(tmp_path, result, regions)
-    page = paths["html"].read_text()
+    paths = write_condition(tmp_path, result, {"healthy": HEALTHY, "weak": WEAK, "slow": SLOW})
+    page = draw_page(paths["json"], PLOTLY_ASSET)  # from condition.json and the regions it names
     assert "IoU PBR / BR with retrained" in page and page.count("<tr><th>") == 4  # the header and three regions
+    assert "Plotly.newPlot" in page and "the table alone" not in page
     assert json.loads(paths["json"].read_text())["rows"][2]["label"] == "slow"
     table = paths["markdown"].read_text().splitlines()
     assert len(table) == 5 and table[3].startswith("| weak | not adapted | 67.2% |")

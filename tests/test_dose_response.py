@@ -2,13 +2,10 @@
 
 from pathlib import Path
 
-from engine.analyses.dose_response import (
-    DOSE_GROUPS,
-    dose_response,
-    dose_response_figure,
-    group_profile,
-    write_dose_response,
-)
+from engine.analyses.dose_response import DOSE_GROUPS, dose_response, group_profile, write_dose_response
+from engine.pages.document import PLOTLY_ASSET
+from engine.pages.dose_response import dose_response_figure
+from engine.pages.draw import draw_page
 
 SHIPPED = str(Path(__file__).parents[1] / "trained" / "method1")
 
@@ -37,5 +34,5 @@ def test_weakness_shrinks_the_region_at_matched_sampling(tmp_path):
     assert weak["br_area_share"] < 0.9 and weak["success_rate"] < result["curves"]["all muscles"][0]["success_rate"]
     assert result["shrink_onset"]["all muscles"]["strength_below_95pct_area"] == 0.4
     assert len(dose_response_figure(result).data) == 2
-    page = write_dose_response(tmp_path, result).read_text()
+    page = draw_page(write_dose_response(tmp_path, result), PLOTLY_ASSET)
     assert "Pai and Patton" in page and '<script src="https://cdn' not in page

@@ -118,8 +118,7 @@ def test_small_dense_run_writes_valid_outputs(tmp_path):
     assert data["provenance"]["controller_sha256"] and data["provenance"]["model_sha256"]
     rows = list(csv.DictReader(paths["trials"].open()))
     assert len(rows) == 40 and sum(int(r["success"]) for r in rows) == f["successes"]
-    html = paths["html"].read_text()
-    assert "Plotly.newPlot" in html and '<script src="http' not in html  # plotly.js inlined, no CDN
+    assert set(paths) == {"json", "trials"}  # data only: `balance page` draws the page
 
 
 def test_small_adaptive_run(tmp_path):
@@ -135,8 +134,7 @@ def test_small_adaptive_run(tmp_path):
         (0.99, "17 trials, batch 3/3"),
     ]
     assert reports[-1] == (1.0, "17 trials")
-    # The figure is built only when drawn (a region job stores the JSON and the trials, and draws nothing).
-    assert callable(result["figure"]) and not hasattr(result["figure"], "write_html")
+    assert set(result) == {"json", "trials"}  # what a region job stores; pages are drawn from these
     paths = write_region(tmp_path, result)
     assert paths["trials"].read_bytes() == trials_csv(result["trials"]).replace("\n", "\r\n").encode()
     assert len(trials_csv(result["trials"]).splitlines()) == 1 + 17

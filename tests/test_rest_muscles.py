@@ -202,11 +202,13 @@ def test_shipped_method1_rests_on_both_soleus_without_co_contraction(short_metho
 
 
 def test_report_plots_the_resting_activations_beside_the_recovery(short_method1_trials):
-    from engine.analyses.paper_report import lean_figure
+    from engine.analyses.paper_report import lean_series
+    from engine.pages.report import lean_figure
 
-    fig = lean_figure(short_method1_trials, "two short trials")
+    series = json.loads(json.dumps(lean_series(short_method1_trials)))  # as report.json holds it
+    fig = lean_figure(series, "two short trials")
     bars = [t for t in fig.data if t.type == "bar"]
     assert [b.name for b in bars] == ["at rest, r", "at rest, l"]
     median = np.median(short_method1_trials.final_activation, axis=0)
-    np.testing.assert_allclose(bars[0].x, median[:9])
-    np.testing.assert_allclose(bars[1].x, median[9:])
+    np.testing.assert_allclose(bars[0].x, median[:9], rtol=1e-4)  # report.json keeps 5 significant digits
+    np.testing.assert_allclose(bars[1].x, median[9:], rtol=1e-4)

@@ -11,11 +11,9 @@ healthy area are reported beside those.
 
 from __future__ import annotations
 
-import html
+import json
 from collections.abc import Callable
 from pathlib import Path
-
-import plotly.graph_objects as go
 
 from engine.model.compiled import MUSCLE_NAMES
 from engine.region.run import compute_region
@@ -100,48 +98,9 @@ def _onset(rows: list[dict]) -> float | None:
     return max(below) if below else None
 
 
-def dose_response_figure(result: dict) -> go.Figure:
-    fig = go.Figure()
-    colours = {"all muscles": "#1f77b4", "plantarflexors": "#d62728", "dorsiflexors": "#2ca02c"}
-    for group, rows in result["curves"].items():
-        fig.add_trace(
-            go.Scatter(
-                x=[100 * r["strength"] for r in rows],
-                y=[100 * r["br_area_share"] for r in rows],
-                mode="lines+markers",
-                name=group,
-                line={"color": colours.get(group)},
-            )
-        )
-    for group, onset in PAI_PATTON_ONSET.items():
-        fig.add_vline(
-            x=100 * onset,
-            line={"dash": "dot", "color": colours[group]},
-            annotation_text=f"Pai & Patton 1997: {group}",
-            annotation_textangle=-90,
-        )
-    fig.update_layout(
-        title=f"BR area against strength ({result['trials_per_region']} trials per region, matched sampling)",
-        xaxis={"title": "strength (% of healthy)", "autorange": "reversed"},
-        yaxis={"title": "BR area (% of healthy)"},
-        template="plotly_white",
-    )
-    return fig
-
-
 def write_dose_response(out: Path, result: dict) -> Path:
-    """dose_response.html (Plotly from the package, no CDN) beside the JSON the caller writes."""
+    """dose_response.json in out (`balance page` draws its page)."""
     out.mkdir(parents=True, exist_ok=True)
-    onset = "".join(
-        f"<li>{html.escape(g)}: below 95% of healthy area at {v['strength_below_95pct_area']}; Pai and Patton: "
-        f"{v['pai_patton_1997']}</li>"
-        for g, v in result["shrink_onset"].items()
-    )
-    page = dose_response_figure(result).to_html(include_plotlyjs=True, full_html=False)
-    path = out / "dose_response.html"
-    path.write_text(
-        f"<!doctype html><html><head><meta charset='utf-8'><title>Dose-response</title></head><body>"
-        f"<h1>Balance region against strength: {html.escape(result['controller'])}</h1>{page}<ul>{onset}</ul>"
-        "</body></html>"
-    )
+    path = out / "dose_response.json"
+    path.write_text(json.dumps(result, indent=2))
     return path

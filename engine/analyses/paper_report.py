@@ -11,20 +11,15 @@
 
 from __future__ import annotations
 
-import html
 import json
 from pathlib import Path
 
 import numpy as np
-import plotly.graph_objects as go
-from plotly.subplots import make_subplots
 
 from engine.model.compiled import MUSCLE_NAMES, SIDES
-from engine.region.figure import trajectory_traces
 from engine.sim.rsi import InitialStateDistribution
-from engine.trials.episodes import SWAY_WINDOW_S, TrialBatch, TrialRunner, settle_time
+from engine.trials.episodes import TrialBatch, TrialRunner, settle_time
 from engine.trials.evaluate import (
-    REST_TARGETS,
     method2_test_distribution,
     rest_activation,
     sample_initial_states,
@@ -102,98 +97,6 @@ def successful_trials(
     return batch.select(ok), run, successes
 
 
-def mean_history(trials: TrialBatch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Mean and SD over trials of the full histories, on the common time grid: (T,), (T, 27), (T, 27)."""
-    assert trials.trajectories is not None
-    T = min(len(t) for t in trials.trajectories)
-    stack = np.stack([t[:T] for t in trials.trajectories])
-    return stack[0, :, 0], stack[:, :, 1:].mean(axis=0), stack[:, :, 1:].std(axis=0)
-
-
-def lean_figure(trials: TrialBatch, title: str) -> go.Figure:
-    time, mean, sd = mean_history(trials)
-    fig = make_subplots(
-        rows=2,
-        cols=3,
-        column_widths=[0.36, 0.36, 0.28],
-        specs=[[{}, {}, {"rowspan": 2}], [{}, {}, None]],
-        subplot_titles=(
-            "COM trajectories",
-            "COM state (mean +- SD)",
-            f"activation at rest (last {SWAY_WINDOW_S:g} s, median)",
-            "joint angles (deg, mean +- SD)",
-            "activations (mean)",
-        ),
-    )
-    for trace in rest_activation_traces(trials.final_activation):
-        fig.add_trace(trace, 1, 3)
-    fig.add_vline(x=REST_TARGETS["tib_ant_max"], line_dash="dot", line_color="grey", row=1, col=3)
-    fig.update_xaxes(title_text="activation", row=1, col=3)
-    for trace in trajectory_traces(trials.trajectories or [], name="trajectory"):
-        fig.add_trace(trace, 1, 1)
-    fig.add_trace(
-        go.Scatter(
-            x=trials.initial_com[:, 0],
-            y=trials.initial_com[:, 1],
-            mode="markers",
-            marker={"color": "red", "size": 4},
-            name="start",
-        ),
-        1,
-        1,
-    )
-    fig.add_trace(
-        go.Scatter(
-            x=trials.final_com[:, 0],
-            y=trials.final_com[:, 1],
-            mode="markers",
-            marker={"color": "blue", "size": 4},
-            name="end",
-        ),
-        1,
-        1,
-    )
-    for j, name in enumerate(("com_x (m)", "com_vel_x (m/s)")):
-        _band(fig, time, mean[:, j], sd[:, j], name, 1, 2)
-    for j, name in enumerate(JOINTS[:4]):
-        _band(fig, time, np.degrees(mean[:, 2 + j]), np.degrees(sd[:, 2 + j]), name, 2, 1)
-    for j, name in enumerate(ACTIVATIONS):
-        fig.add_trace(go.Scatter(x=time, y=mean[:, 9 + j], mode="lines", name=name), 2, 2)
-    fig.update_xaxes(title_text="COM x (m)", row=1, col=1)
-    fig.update_yaxes(title_text="COM velocity (m/s)", row=1, col=1)
-    for r, c in ((1, 2), (2, 1), (2, 2)):
-        fig.update_xaxes(title_text="time (s)", row=r, col=c)
-    fig.update_layout(title=title, height=900, width=1300)
-    return fig
-
-
-def rest_activation_traces(final_activation: np.ndarray) -> list[go.Bar]:
-    """Horizontal bars, right and left, of each muscle's median resting activation over trials (K, 18)."""
-    median = np.median(final_activation, axis=0) if len(final_activation) else np.zeros(2 * len(MUSCLE_NAMES))
-    n = len(MUSCLE_NAMES)
-    return [
-        go.Bar(y=list(MUSCLE_NAMES), x=median[k * n : (k + 1) * n], orientation="h", name=f"at rest, {side}")
-        for k, side in enumerate(SIDES)
-    ]
-
-
-def _band(fig: go.Figure, t: np.ndarray, m: np.ndarray, s: np.ndarray, name: str, row: int, col: int) -> None:
-    fig.add_trace(
-        go.Scatter(
-            x=np.concatenate([t, t[::-1]]),
-            y=np.concatenate([m + s, (m - s)[::-1]]),
-            fill="toself",
-            line={"width": 0},
-            opacity=0.25,
-            showlegend=False,
-            hoverinfo="skip",
-        ),
-        row,
-        col,
-    )
-    fig.add_trace(go.Scatter(x=t, y=m, mode="lines", name=name), row, col)
-
-
 def paper_report(
     controller: str,
     out: Path,
@@ -202,16 +105,16 @@ def paper_report(
     successes: int = 100,
     workers: int = 2,
 ) -> dict:
-    """Run the analyses and write report.html and report.json into out."""
+    """Run the analyses and write report.json into out (`balance page` draws its page)."""
     out.mkdir(parents=True, exist_ok=True)
     result: dict = {"controller": controller, "seed": seed}
-    figures: list[go.Figure] = []
     with TrialRunner(controller, workers) as runner:
         posture, run, _ = successful_trials(runner, method2_test_distribution(), successes, seed, full_history=False)
         summary = summarise(posture)
         result["table_2"] = {"trials_run": run, **summary["final_posture"]}
         result["rest_activation"] = summary["rest_activation"]
         result["leans"] = {}
+        result["lean_series"] = {}
         for name, deg in LEANS.items():
             dist = InitialStateDistribution(np.radians(deg), np.radians(0.1), 0.0, 0.0)
             trials, run, recovered = successful_trials(runner, dist, successes, seed + 1, full_history=True)
@@ -228,7 +131,7 @@ def paper_report(
                 },
                 "rest_activation": rest_activation(trials.final_activation),
             }
-            figures.append(lean_figure(trials, f"{name} lean ({deg} deg, SD 0.1 deg): {len(trials.reason)} successes"))
+            result["lean_series"][name] = lean_series(trials)
     result["regions"] = {}
     for label, path in (region_files or {}).items():
         data = json.loads(Path(path).read_text())["figures"]
@@ -245,82 +148,26 @@ def paper_report(
             )
         }
     (out / "report.json").write_text(json.dumps(result, indent=2))
-    (out / "report.html").write_text(_page(result, figures))
     return result
 
 
-def _fmt(mean: float | None, sd: float | None, digits: int = 3) -> str:
-    return "n/a" if mean is None else f"{mean:.{digits}f} &plusmn; {sd:.{digits}f}"
+def lean_series(trials: TrialBatch, digits: int = 5) -> dict:
+    """What the report page draws of a lean's successes, rounded to `digits` significant digits: the common
+    time grid (T,), mean and SD of the full histories (T, 27: COM x and v, 7 joint angles, 18 activations),
+    the initial and final COM states (K, 2) and each muscle's median resting activation (18,)."""
+    assert trials.trajectories is not None
+    T = min(len(t) for t in trials.trajectories)
+    stack = np.stack([t[:T] for t in trials.trajectories])
 
+    def rounded(a: np.ndarray) -> list:
+        return np.vectorize(lambda v: float(f"{v:.{digits}g}"))(a).tolist() if a.size else a.tolist()
 
-def _page(result: dict, figures: list[go.Figure]) -> str:
-    rows = []
-    for key, paper in PAPER_TABLE_2.items():
-        ours = result["table_2"][key]
-        cells = [_fmt(ours["mean"], ours["sd"])] + [_fmt(*paper[c]) for c in paper]
-        rows.append(f"<tr><th>{key}</th>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
-    table2 = (
-        "<table border=1 cellpadding=4><tr><th></th><th>this controller</th><th>paper method 1</th>"
-        "<th>paper method 2</th><th>paper method 3</th><th>experimental</th></tr>" + "".join(rows) + "</table>"
-    )
-    region_rows = []
-    for label, ours in result["regions"].items():
-        paper = PAPER_REGIONS.get(label, {})
-        region_rows.append(
-            f"<tr><th>{html.escape(label)}</th><td>{ours.get('success_rate', float('nan')):.3f}</td>"
-            f"<td>{paper.get('success_rate', '')}</td><td>{ours.get('successes')}</td>"
-            f"<td>{paper.get('pbr_successes', '')}</td><td>{ours.get('internal_success_rate', float('nan')):.3f}</td>"
-            f"<td>{paper.get('internal_success_rate', '')}</td><td>{ours.get('trials')}</td></tr>"
-        )
-    regions = (
-        (
-            "<table border=1 cellpadding=4><tr><th></th><th>success</th><th>paper</th><th>PBR successes</th>"
-            "<th>paper</th><th>internal success</th><th>paper</th><th>trials</th></tr>"
-            + "".join(region_rows)
-            + "</table>"
-        )
-        if region_rows
-        else "<p>No region files given.</p>"
-    )
-    leans = "".join(
-        f"<li>{k}: {html.escape(json.dumps({f: x for f, x in v.items() if f != 'rest_activation'}))}</li>"
-        for k, v in result["leans"].items()
-    )
-    plots = "".join(f.to_html(full_html=False, include_plotlyjs=(i == 0)) for i, f in enumerate(figures))
-    return (
-        f"<!doctype html><html><head><meta charset='utf-8'><title>Balance report</title></head><body>"
-        f"<h1>Balance report: {html.escape(result['controller'])}</h1>"
-        f"<h2>Final posture (Table 2 layout), {result['table_2']['trials_run']} trials run</h2>{table2}"
-        f"<h2>Muscle activation at rest</h2>{_rest_table(result)}"
-        f"<h2>Dense regions</h2>{regions}<h2>Lean recovery</h2><ul>{leans}</ul>{plots}</body></html>"
-    )
-
-
-def _rest_table(result: dict) -> str:
-    """Median resting activation per muscle (right / left) of the Table-2 successes and of each lean, with
-    the target checks."""
-    sets = {"method-2 test states": result["rest_activation"]} | {
-        f"{k} lean": v["rest_activation"] for k, v in result["leans"].items()
+    rest = np.median(trials.final_activation, axis=0) if len(trials.final_activation) else np.zeros(len(ACTIVATIONS))
+    return {
+        "time_s": rounded(stack[0, :, 0]),
+        "mean": rounded(stack[:, :, 1:].mean(axis=0)),
+        "sd": rounded(stack[:, :, 1:].std(axis=0)),
+        "initial_com": rounded(trials.initial_com),
+        "final_com": rounded(trials.final_com),
+        "rest_median": rounded(rest),
     }
-    head = "".join(f"<th>{html.escape(k)}</th>" for k in sets)
-    rows = []
-    for muscle in MUSCLE_NAMES:
-        cells = []
-        for summary in sets.values():
-            m = summary["median"]
-            cells.append("n/a" if m is None else f"{m[f'{muscle}_r']:.3f} / {m[f'{muscle}_l']:.3f}")
-        rows.append(f"<tr><th>{muscle}</th>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
-    for check in ("sum", "soleus_lead_over_other_plantarflexors", "tib_ant_max", "largest_side_difference"):
-        cells = []
-        for summary in sets.values():
-            t = (summary["targets"] or {}).get(check)
-            cells.append(
-                "n/a"
-                if t is None
-                else f"{html.escape(json.dumps(t['value']))} ({t['target']}: {'met' if t['met'] else 'not met'})"
-            )
-        rows.append(f"<tr><th>{check}</th>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
-    return (
-        f"<p>Mean activation over each success's last {SWAY_WINDOW_S:g} s, median over successes, right / left."
-        "</p><table border=1 cellpadding=4><tr><th></th>" + head + "</tr>" + "".join(rows) + "</table>"
-    )

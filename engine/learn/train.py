@@ -542,25 +542,6 @@ def mcn_summary(report: dict) -> str:
     )
 
 
-def curve_html(curve: list[dict], title: str) -> str:
-    import plotly.graph_objects as go
-    from plotly.subplots import make_subplots
-
-    x = [r["transitions"] for r in curve]
-    fig = make_subplots(
-        rows=3,
-        cols=1,
-        shared_xaxes=True,
-        subplot_titles=("success fraction", "mean episode length (s)", "mean reward per step"),
-    )
-    fig.add_trace(go.Scatter(x=x, y=[r["success_fraction"] for r in curve], name="success"), 1, 1)
-    fig.add_trace(go.Scatter(x=x, y=[r["mean_episode_length_s"] for r in curve], name="episode length"), 2, 1)
-    fig.add_trace(go.Scatter(x=x, y=[r["mean_step_reward"] for r in curve], name="reward"), 3, 1)
-    fig.update_xaxes(title_text="policy transitions", row=3, col=1)
-    fig.update_layout(title=f"training curve: {title}", height=800, showlegend=False)
-    return fig.to_html(include_plotlyjs=True, full_html=True)
-
-
 def train(
     out: Path,
     config: TrainConfig,
@@ -591,8 +572,6 @@ def train(
             validation_profiles=validation_profiles,
         )
     trainer.run()
-    if trainer.state.curve:
-        (out / "curve.html").write_text(curve_html(trainer.state.curve, out.name))
     best = out / "best" / "controller.pt"
     if best.exists():
         (out / "controller.pt").write_bytes(best.read_bytes())

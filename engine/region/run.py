@@ -1,7 +1,7 @@
 """`balance region`: a controller's balance region for a subject profile, dense or adaptive, written out.
 
-Outputs in the chosen directory: region.json (GeoJSON polygons, figures, provenance), trials.csv (every
-simulated trial) and region.html (the figure).
+Outputs in the chosen directory: region.json (GeoJSON polygons, figures, provenance) and trials.csv (every
+simulated trial); `balance page` draws the region's page from them.
 """
 
 from __future__ import annotations
@@ -12,7 +12,6 @@ import json
 import time
 from collections.abc import Callable
 from dataclasses import asdict
-from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +21,6 @@ from engine.model.constants import upright_omega
 from engine.provenance import controller_hash, git_commit, model_hash
 from engine.region.adaptive import AdaptiveConfig, adaptive_region
 from engine.region.dense import regions_from_trials
-from engine.region.figure import region_figure
 from engine.region.geometry import alpha_shape, iou, to_geojson
 from engine.sim.balance_env import TERMINATION_REASONS
 from engine.sim.profiles import MuscleProfile
@@ -44,9 +42,7 @@ def compute_region(
     progress: Callable[[float, str], None] | None = None,
     envs_per_worker: int = 64,
 ) -> dict:
-    """Run the trials and build the regions; returns {"json": ..., "trials": TrialBatch, "figure": ...}, where
-    "figure" builds the Plotly figure when called (after the simulation pool is closed, and only by those
-    that draw it: a job stores the JSON and the trials)."""
+    """Run the trials and build the regions; returns {"json": the region.json payload, "trials": TrialBatch}."""
     profile = profile or MuscleProfile()
     omega = upright_omega()
     muscles = profile.patient_muscles()
@@ -70,16 +66,6 @@ def compute_region(
                 "br": to_geojson(regions.br),
                 "coverage": to_geojson(regions.coverage),
             }
-            figure = partial(
-                region_figure,
-                batch.initial_com,
-                batch.success,
-                regions.pbr,
-                regions.br,
-                [batch.trajectories[i] for i in regions.trajectory_trials],
-                omega,
-                f"balance region: {Path(controller).name}",
-            )
         elif strategy == "adaptive":
             result = adaptive_region(runner, omega, adaptive, progress=report)
             batch = result.trials
@@ -97,17 +83,6 @@ def compute_region(
                 "pbr_from_adaptive_trials_area": float(alpha_shape(batch.initial_com[batch.success]).area),
             }
             polygons = {"adaptive": to_geojson(region), "br": to_geojson(region)}
-            figure = partial(
-                region_figure,
-                batch.initial_com,
-                batch.success,
-                alpha_shape(batch.initial_com[batch.success]),
-                region,
-                [],
-                omega,
-                f"adaptive balance region: {Path(controller).name}",
-                region,
-            )
         else:
             raise ValueError(f"strategy must be 'dense' or 'adaptive', got {strategy!r}")
     figures["wall_time_s"] = round(time.perf_counter() - start, 2)
@@ -126,14 +101,14 @@ def compute_region(
             "code_version": git_commit(),
         },
     }
-    return {"json": payload, "trials": batch, "figure": figure}
+    return {"json": payload, "trials": batch}
 
 
 def write_region(out: Path, result: dict) -> dict[str, Path]:
     out.mkdir(parents=True, exist_ok=True)
-    paths = {"json": out / "region.json", "trials": out / "trials.csv", "html": out / "region.html"}
+    """region.json and trials.csv in out (`balance page` draws the region's page from them)."""
+    paths = {"json": out / "region.json", "trials": out / "trials.csv"}
     write_trials_csv(paths["trials"], result["trials"])
-    result["figure"]().write_html(paths["html"], include_plotlyjs=True, full_html=True)
     tmp = paths["json"].with_suffix(".tmp")
     tmp.write_text(json.dumps(result["json"], indent=2))
     tmp.replace(paths["json"])

@@ -1,4 +1,5 @@
-"""One trial of a controller from a chosen initial ankle state, written out as time series (CSV) and a Plotly page."""
+"""One trial of a controller from a chosen initial ankle state, written out as time series (CSV and an OpenSim
+.mot); `balance page` draws its page from them."""
 
 from __future__ import annotations
 
@@ -7,8 +8,6 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-import plotly.graph_objects as go
-from plotly.subplots import make_subplots
 
 from engine.learn.controller import Controller
 from engine.model.compiled import SIDED_MUSCLE_NAMES
@@ -62,13 +61,11 @@ def write_trial(trial: Trial, out: Path) -> dict[str, Path]:
         "joints": out / "joints.csv",
         "mot": out / "joints.mot",
         "activations": out / "activations.csv",
-        "html": out / "trial.html",
     }
     _write_csv(paths["com"], ["time_s", "com_x_m", "com_v_m_s"], trial.time, trial.com)
     _write_csv(paths["joints"], ["time_s", *(f"{j}_deg" for j in JOINT_COLUMNS)], trial.time, np.degrees(trial.joints))
     write_mot(paths["mot"], f"{trial.controller} trial", trial.time, trial.joints)
     _write_csv(paths["activations"], ["time_s", *SIDED_MUSCLE_NAMES], trial.time, trial.activations)
-    paths["html"].write_text(trial_figure(trial).to_html(include_plotlyjs=True, full_html=True))
     return paths
 
 
@@ -78,33 +75,3 @@ def _write_csv(path: Path, header: list[str], time: np.ndarray, values: np.ndarr
         w.writerow(header)
         for t, row in zip(time, values, strict=True):
             w.writerow([f"{t:.5f}", *(f"{v:.6g}" for v in row)])
-
-
-def trial_figure(trial: Trial) -> go.Figure:
-    fig = make_subplots(
-        rows=2,
-        cols=2,
-        subplot_titles=(
-            "COM state (x relative to the ankle, velocity)",
-            "COM against time",
-            "Joint angles",
-            "Muscle activations",
-        ),
-    )
-    fig.add_trace(
-        go.Scatter(x=trial.com[:, 0], y=trial.com[:, 1], mode="lines+markers", name="COM state", marker={"size": 3}),
-        row=1,
-        col=1,
-    )
-    fig.add_trace(go.Scatter(x=trial.time, y=trial.com[:, 0], name="COM x (m)"), row=1, col=2)
-    fig.add_trace(go.Scatter(x=trial.time, y=trial.com[:, 1], name="COM v (m/s)"), row=1, col=2)
-    for k, name in enumerate(JOINT_COLUMNS):
-        fig.add_trace(go.Scatter(x=trial.time, y=np.degrees(trial.joints[:, k]), name=f"{name} (deg)"), row=2, col=1)
-    for k, name in enumerate(SIDED_MUSCLE_NAMES):
-        fig.add_trace(go.Scatter(x=trial.time, y=trial.activations[:, k], name=name), row=2, col=2)
-    fig.update_xaxes(title_text="COM x (m)", row=1, col=1)
-    fig.update_yaxes(title_text="COM v (m/s)", row=1, col=1)
-    for r, c in ((1, 2), (2, 1), (2, 2)):
-        fig.update_xaxes(title_text="time (s)", row=r, col=c)
-    fig.update_layout(title=f"Trial ({trial.controller}): {trial.reason} at {trial.end_time:.2f} s", height=800)
-    return fig

@@ -9,6 +9,7 @@ COPY engine engine
 COPY app app
 COPY models models
 COPY migrations migrations
+# Only the shipped networks, their metadata and the healthy reference region: .dockerignore says which.
 COPY trained trained
 # Editable, so that the engine finds models/ and trained/ beside its sources. With PostgreSQL's driver and Ray,
 # so that the one image serves alone or as every node of deploy/compose.ray.yaml.

@@ -8,14 +8,14 @@ from pathlib import Path
 
 from sqlalchemy import select
 
-from app import migrate
-from app.controllers import controller_named, register_shipped
+from app.core import migrate
 from app.core.config import DEFAULT_CONTROLLER, Settings
-from app.db import Database
+from app.core.db import Database
 from app.jobs import queue
 from app.jobs.schemas import RegionJobParams, RegionSettings
 from app.jobs.submission import region_job_params
-from app.models import ACTIVE_JOB_STATUSES, Controller, Job, Region
+from app.models.tables import ACTIVE_JOB_STATUSES, Controller, Job, Region
+from app.services.controllers import controller_named, register_shipped
 
 log = logging.getLogger("balance.bootstrap")
 REFERENCE_TRIALS = 10_000
@@ -92,8 +92,8 @@ def ensure_first_user(db: Database, settings: Settings) -> str:
 
     The key is printed once and written to DATA_DIR/first-api-key.txt (readable by the owner only).
     """
-    from app.accounts import create_user
-    from app.models import User
+    from app.models.tables import User
+    from app.services.accounts import create_user
 
     with db.write() as session:
         if session.scalar(select(User).limit(1)) is not None:
@@ -111,8 +111,8 @@ def ensure_first_user(db: Database, settings: Settings) -> str:
 def backfill_margin_grids(settings: Settings) -> list[int]:
     """Build and store the margin grid of every region stored without one (imported references, regions
     stored before grids were): the ids done. `balance serve` runs it in a niced process after start-up."""
-    from app import margin_grids
-    from app.service_tables import MarginGrid
+    from app.models.service import MarginGrid
+    from app.services import margin_grids
 
     db = Database(settings.resolved_database_url())
     done = []

@@ -93,7 +93,7 @@ def cmd_worker(args: argparse.Namespace) -> int:
 
 
 def cmd_db_upgrade(args: argparse.Namespace) -> int:
-    from app import migrate
+    from app.core import migrate
 
     url = _settings(args).resolved_database_url()
     migrate.upgrade(url, args.revision)
@@ -102,7 +102,7 @@ def cmd_db_upgrade(args: argparse.Namespace) -> int:
 
 
 def cmd_db_downgrade(args: argparse.Namespace) -> int:
-    from app import migrate
+    from app.core import migrate
 
     url = _settings(args).resolved_database_url()
     migrate.downgrade(url, args.revision)
@@ -111,9 +111,9 @@ def cmd_db_downgrade(args: argparse.Namespace) -> int:
 
 
 def cmd_users_create(args: argparse.Namespace) -> int:
-    from app import migrate
-    from app.accounts import create_user
-    from app.db import Database
+    from app.core import migrate
+    from app.core.db import Database
+    from app.services.accounts import create_user
 
     url = _settings(args).resolved_database_url()
     migrate.upgrade(url)
@@ -134,8 +134,8 @@ def cmd_users_create(args: argparse.Namespace) -> int:
 
 
 def _database(args: argparse.Namespace):
-    from app import migrate
-    from app.db import Database
+    from app.core import migrate
+    from app.core.db import Database
 
     url = _settings(args).resolved_database_url()
     migrate.upgrade(url)
@@ -143,7 +143,7 @@ def _database(args: argparse.Namespace):
 
 
 def cmd_users_revoke(args: argparse.Namespace) -> int:
-    from app.accounts import revoke_key_id, revoke_user_keys
+    from app.services.accounts import revoke_key_id, revoke_user_keys
 
     db = _database(args)
     try:
@@ -169,8 +169,8 @@ def cmd_users_revoke(args: argparse.Namespace) -> int:
 def cmd_keys_list(args: argparse.Namespace) -> int:
     from sqlalchemy import select
 
-    from app.accounts import list_keys
-    from app.models import Clinic
+    from app.models.tables import Clinic
+    from app.services.accounts import list_keys
 
     db = _database(args)
     try:
@@ -206,7 +206,7 @@ def cmd_keys_list(args: argparse.Namespace) -> int:
 
 
 def cmd_bench_api(args: argparse.Namespace) -> int:
-    from app.bench import bench_api
+    from app.benchmarks.api import bench_api
 
     result = bench_api(args.requests, args.connections, args.batch_states, with_job=not args.no_job)
     print(json.dumps(result, indent=2) if args.json else "\n".join(f"{k}: {v}" for k, v in result.items()))
@@ -224,7 +224,7 @@ def _json_object(text: str) -> dict:
 
 
 def cmd_bench_subject_region(args: argparse.Namespace) -> int:
-    from app.bench_region import bench_subject_region
+    from app.benchmarks.subject_region import bench_subject_region
 
     adaptive = {name: getattr(args, name) for name in ADAPTIVE_JOB_OPTIONS}
     result = bench_subject_region(

@@ -24,9 +24,9 @@ from app.api.errors import (
 from app.api.routes import controllers, exports, health, jobs, keys, margins, recordings, regions, subjects
 from app.api.security_headers import SecurityHeaders
 from app.core.config import Settings, get_settings
+from app.core.db import Database
 from app.core.errors import InputError, NotFoundError, QuotaError
 from app.core.lookups import LookupCache
-from app.db import Database
 from app.web import artefact_pages, csrf, pages, recording_pages, subject_pages, visit_pages
 
 API_PREFIX = "/api/v1"

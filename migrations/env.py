@@ -4,11 +4,10 @@ from __future__ import annotations
 
 from alembic import context
 
-from app import service_tables as _service_tables  # noqa: F401  (their tables are part of the metadata)
 from app.core.config import get_settings
-from app.db import make_engine
-from app.models import Base
-from app.recordings import models as _recordings  # noqa: F401  (its table is part of the metadata)
+from app.core.db import make_engine
+from app.models import recordings, service  # noqa: F401  (their tables are part of the metadata)
+from app.models.tables import Base
 
 config = context.config
 target_metadata = Base.metadata

@@ -25,7 +25,7 @@ from schemathesis.generation.modes import GenerationMode
 from service_fixtures import insert_square_region, migrated_database, new_key, settings_for
 
 from app.main import create_app
-from app.regions import margin_cache
+from app.services.regions import margin_cache
 
 
 @dataclass
@@ -59,12 +59,12 @@ def run(examples: int, tmp: Path, seed_data: bool = True, progress: bool = False
         if seed_data:
             subject = client.post("/api/v1/subjects", json={"label": "fuzz"}, headers=headers).json()
             with db.read() as session:
-                from app.models import Subject
+                from app.models.tables import Subject
 
                 clinic_id = session.get(Subject, subject["id"]).clinic_id
             region_id = insert_square_region(db, clinic_id, subject["id"])
             with db.read() as session:
-                from app.models import Region
+                from app.models.tables import Region
 
                 margin_cache.get(session.get(Region, region_id))  # built once here, not under the fuzzer's clock
         for result in schema.get_all_operations():

@@ -5,12 +5,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from app import migrate
-from app.accounts import create_user
-from app.controllers import register_shipped
+from app.core import migrate
 from app.core.config import Settings
-from app.db import Database
-from app.models import Controller, Region
+from app.core.db import Database
+from app.models.tables import Controller, Region
+from app.services.accounts import create_user
+from app.services.controllers import register_shipped
 
 ROOT = Path(__file__).parents[1]
 OMEGA = 3.0

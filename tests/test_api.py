@@ -22,12 +22,12 @@ from service_fixtures import (
 )
 from sqlalchemy import delete, func, select
 
-from app.accounts import revoke
 from app.bootstrap import ensure_matched_references
 from app.core.lookups import LookupCache
 from app.jobs.results import store_outcome
 from app.main import create_app
-from app.models import Job, Profile, Subject
+from app.models.tables import Job, Profile, Subject
+from app.services.accounts import revoke
 
 
 @pytest.fixture()
@@ -415,8 +415,8 @@ def test_margin_cache_keys_on_region_id_and_creation_time():
 
     from service_fixtures import square_geojson
 
-    from app.models import Region
-    from app.regions import MarginCache
+    from app.models.tables import Region
+    from app.services.regions import MarginCache
 
     def region(x1: float) -> Region:
         # Regions are written once; the same id in two databases has another creation time.
@@ -493,8 +493,8 @@ def test_margin_cache_builds_a_region_once_under_concurrent_first_requests(monke
 
     from service_fixtures import square_geojson
 
-    from app import regions
-    from app.models import Region
+    from app.models.tables import Region
+    from app.services import regions
 
     builds = []
     real_build = regions.RegionMargin.build
@@ -620,7 +620,7 @@ def test_region_summary_waits_for_its_matched_reference_then_reads_against_it(se
 
 def test_typed_states_accept_commas_semicolons_spaces_and_tabs():
     from app.core.errors import InputError
-    from app.margins_input import from_state_lines
+    from app.services.recordings.margins_input import from_state_lines
 
     parsed = from_state_lines("0.01, 0.2\n0.02\t-0.1\n  0.03   0.4 \n\n0.04 ;0.5\n1e-3,-2", 10)
     assert parsed.tolist() == [[0.01, 0.2], [0.02, -0.1], [0.03, 0.4], [0.04, 0.5], [0.001, -2.0]]

@@ -17,7 +17,7 @@ import pytest
 from service_fixtures import FROZEN_REGIONS, ROOT, insert_shipped_region, insert_square_region
 
 from app.core.config import Settings
-from app.db import Database
+from app.core.db import Database
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = [

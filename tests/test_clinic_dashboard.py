@@ -15,8 +15,8 @@ from service_fixtures import FROZEN_REGIONS, insert_region, login, migrated_data
 from sqlalchemy import func, select
 
 from app.main import create_app
-from app.models import Profile, Subject
-from app.recordings.models import Recording
+from app.models.recordings import Recording
+from app.models.tables import Profile, Subject
 from app.web.profile_form import PRESETS, compact_profile, parse_profile, profile_values
 from engine.model.compiled import MUSCLE_NAMES, SIDES
 from engine.sim.profiles import MuscleProfile

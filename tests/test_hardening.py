@@ -14,8 +14,8 @@ from sqlalchemy import func, select
 from app.jobs import queue
 from app.jobs.executor import client_error
 from app.main import create_app
-from app.models import Controller, Job, Subject
-from app.service_tables import DashboardSession
+from app.models.service import DashboardSession
+from app.models.tables import Controller, Job, Subject
 
 HUGE = 2**63  # one past the largest 64-bit id
 

@@ -6,9 +6,9 @@ from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
 from sqlalchemy import inspect
 
-from app import migrate
-from app.db import make_engine
-from app.models import Base
+from app.core import migrate
+from app.core.db import make_engine
+from app.models.tables import Base
 
 TABLES = {"clinics", "users", "api_keys", "subjects", "profiles", "controllers", "jobs", "regions", "recordings"}
 

@@ -15,8 +15,8 @@ from fastapi.testclient import TestClient
 from service_fixtures import ROOT, insert_square_region, migrated_database, new_key, settings_for
 
 from app.main import create_app
-from app.models import Subject
-from app.recordings.models import Recording
+from app.models.recordings import Recording
+from app.models.tables import Subject
 
 SAMPLES = {"BDS00001": (54.2, 1.575), "BDS00043": (68.35, 1.64)}  # mass (kg), height (m): BDSinfo-selected.txt
 ANKLE = -0.12  # m on the platform's AP axis: the COM then sits a few cm ahead of it, as in quiet standing

@@ -20,13 +20,13 @@ from service_fixtures import migrated_database, settings_for
 from sqlalchemy import create_engine
 from sqlalchemy.exc import OperationalError
 
-from app.db import Database
+from app.core.db import Database
 from app.jobs import queue
 from app.jobs.executor import ERROR_CHARS, ProgressEvent
 from app.jobs.schemas import RegionSettings
 from app.jobs.submission import region_job_params
 from app.jobs.worker import Worker
-from app.models import Job
+from app.models.tables import Job
 
 LEASE_S = 1.0
 

@@ -11,16 +11,16 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.security import APIKeyCookie, APIKeyHeader
 from sqlalchemy.orm import Session
 
-from app.accounts import Caller, caller_for_key
 from app.core.config import Settings
+from app.core.db import Database
 from app.core.lookups import LookupCache
-from app.db import Database
-from app.models import Clinic, Subject
-from app.pagination import PAGE_LIMIT_MAX, PAGE_OFFSET_MAX, PageRequest
-from app.schemas import ID_MAX
-from app.security import hash_api_key
-from app.subjects import own_subject
-from app.web import sessions
+from app.core.pagination import PAGE_LIMIT_MAX, PAGE_OFFSET_MAX, PageRequest
+from app.core.security import hash_api_key
+from app.models.schemas import ID_MAX
+from app.models.tables import Clinic, Subject
+from app.services import sessions
+from app.services.accounts import Caller, caller_for_key
+from app.services.subjects import own_subject
 
 API_KEY_HEADER = "X-API-Key"
 SESSION_COOKIE = sessions.SESSION_COOKIE

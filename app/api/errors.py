@@ -19,10 +19,10 @@ from sqlalchemy.exc import OperationalError
 from sqlalchemy.exc import TimeoutError as PoolTimeout
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from app import schemas
 from app.api.deps import QUERY_RANGES
 from app.core.errors import InputError, NotFoundError, QuotaError
 from app.jobs import schemas as job_schemas
+from app.models import schemas
 from engine.sim.profiles import MuscleProfile
 
 

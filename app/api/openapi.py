@@ -7,7 +7,7 @@ from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 from pydantic import BaseModel
 
-from app.schemas import MarginsRequest
+from app.models.schemas import MarginsRequest
 
 REFERENCED: tuple[type[BaseModel], ...] = (MarginsRequest,)
 

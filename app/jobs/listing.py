@@ -8,7 +8,7 @@ from sqlalchemy import Select, select
 from sqlalchemy.orm import Session
 
 from app.core.errors import NotFoundError
-from app.models import Job
+from app.models.tables import Job
 
 
 def clinic_jobs(clinic_id: int, statuses: Iterable[str] | None = None, subject_id: int | None = None) -> Select:

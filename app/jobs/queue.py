@@ -15,10 +15,10 @@ from datetime import datetime, timedelta
 from sqlalchemy import and_, delete, func, literal, literal_column, select, update
 from sqlalchemy.orm import Session
 
-from app.db import Database
+from app.core.db import Database
 from app.jobs.schemas import JobParams
-from app.models import ACTIVE_JOB_STATUSES, Job, utcnow
-from app.service_tables import WorkerRecord
+from app.models.service import WorkerRecord
+from app.models.tables import ACTIVE_JOB_STATUSES, Job, utcnow
 
 
 def submit(

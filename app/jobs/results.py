@@ -6,12 +6,12 @@ from pathlib import Path
 
 from sqlalchemy.orm import Session
 
-from app import margin_grids
-from app import regions as views
-from app.controllers import controller_named, register_trained
 from app.jobs import queue
 from app.jobs.schemas import RegionJobParams, TrainJobParams, parse_job_params
-from app.models import Controller, Job, Region
+from app.models.tables import Controller, Job, Region
+from app.services import margin_grids
+from app.services import regions as views
+from app.services.controllers import controller_named, register_trained
 from engine.sim.profiles import MuscleProfile
 
 MATCHED_REFERENCE_PRIORITY = 0  # in turn with the clinics' jobs (the shipped reference's import job is -1)

@@ -10,7 +10,8 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, computed_field, create_model, field_validator
 
 from app.core.config import DEFAULT_CONTROLLER, SUBJECT_CONTROLLER
-from app.schemas import CONTROLLER_NAME_PATTERN, Id, Strict, UtcDatetime, text
+from app.models.schemas import CONTROLLER_NAME_PATTERN, Id, Strict, UtcDatetime, text
+from app.services.controllers import ControllerChoice
 from engine.learn.config import TrainConfig
 from engine.options import SEED_MAX, api_fields
 from engine.region.config import AdaptiveConfig
@@ -31,12 +32,6 @@ TRAIN_JOB_OPTIONS = (
     "seed",
 )
 """The TrainConfig fields a train job sets; its rollout workers are the job's sim_workers."""
-
-
-ControllerChoice = Literal["requested", "conditioned", "fallback", "default"]
-"""How a region or evaluate job's controller was chosen (app.controllers.job_controller): the request named
-it; a subject's job got the conditioned SUBJECT_CONTROLLER; a subject's job got DEFAULT_CONTROLLER, the
-conditioned one not being installed; a job without a subject got DEFAULT_CONTROLLER."""
 
 
 class SimulationSettings(Strict):

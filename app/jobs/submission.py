@@ -9,7 +9,6 @@ from pathlib import Path
 
 from sqlalchemy.orm import Session
 
-from app.controllers import job_controller, reserve_name
 from app.core.config import Settings
 from app.core.errors import InputError, QuotaError
 from app.jobs import queue
@@ -26,8 +25,9 @@ from app.jobs.schemas import (
     TrainJobParams,
     TrainSettings,
 )
-from app.models import Job, Subject
-from app.subjects import own_subject
+from app.models.tables import Job, Subject
+from app.services.controllers import job_controller, reserve_name
+from app.services.subjects import own_subject
 
 REQUEST_ONLY = {*JobBase.model_fields, "kind", "subject_id"}
 """Fields of a job request that are not the job's own choices (the key, the kind, whose profile)."""
@@ -81,7 +81,7 @@ def _simulation(
     sim_workers: int | None,
     clinic_id: int | None,
 ) -> dict:
-    """A region or evaluate job's choices, with the controller (resolved: app.controllers.job_controller), its
+    """A region or evaluate job's choices, with the controller (resolved: app.services.controllers.job_controller), its
     file and hash and the subject's current profile (healthy without a subject) pinned."""
     controller, how = job_controller(session, choice.controller, clinic_id, for_subject=subject is not None)
     fields = choice.model_dump(exclude=REQUEST_ONLY) | {

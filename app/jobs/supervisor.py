@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from sqlalchemy.exc import SQLAlchemyError
 
 from app.core.config import Settings
-from app.db import Database
+from app.core.db import Database
 from app.jobs import queue
 from engine.processes import die_with_parent
 

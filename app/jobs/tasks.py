@@ -42,7 +42,7 @@ def run_region(params: RegionJobParams, progress: Progress) -> dict:
     """compute_region; returns the region payload and its trials as CSV text (no figure: the service draws
     its own from the stored region)."""
     verify_pinned(params)
-    from app import margin_grids
+    from app.services import margin_grids
     from engine.region.run import compute_region, trials_csv
 
     progress(0.0, f"simulating ({params.strategy})")

@@ -18,11 +18,11 @@ from sqlalchemy.exc import DisconnectionError, InterfaceError, OperationalError,
 from sqlalchemy.exc import TimeoutError as PoolTimeout
 
 from app.core.config import Settings
-from app.db import Database
+from app.core.db import Database
 from app.jobs import queue
 from app.jobs.executor import Executor, JobHandle, LocalExecutor, Outcome, client_error
 from app.jobs.results import JobOutcomeError, store_outcome
-from app.models import Job
+from app.models.tables import Job
 
 log = logging.getLogger("balance.worker")
 POLL_CHILD_S = 0.2

@@ -22,7 +22,7 @@ from markupsafe import Markup, escape
 from starlette.requests import cookie_parser
 
 from app.api.deps import SAFE_METHODS, SESSION_COOKIE, get_db, get_lookups
-from app.web import sessions
+from app.services import sessions
 
 CSRF_COOKIE = "balance_csrf"
 CSRF_FIELD = "csrf_token"

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import plotly.graph_objects as go
 
-from app import regions as views
-from app.models import Region
+from app.models.tables import Region
+from app.services import regions as views
 from engine.region.figure import outline, reference_lines
 
 PLOT_X_RANGE = (-0.25, 0.35)

@@ -21,8 +21,6 @@ from fastapi.templating import Jinja2Templates
 from pydantic import ValidationError
 from sqlalchemy.orm import Session
 
-from app import margins_input
-from app import regions as views
 from app.api.deps import (
     SESSION_COOKIE,
     DbDep,
@@ -33,20 +31,22 @@ from app.api.deps import (
     SettingsDep,
     caller_of_key,
 )
-from app.controllers import all_controllers, subject_default
 from app.core.config import DEFAULT_CONTROLLER, SUBJECT_CONTROLLER
+from app.core.db import Database
 from app.core.errors import InputError, NotFoundError
-from app.db import Database
+from app.core.pagination import PAGE_LIMIT_MAX, PageRequest
 from app.jobs import queue
 from app.jobs.listing import clinic_jobs
 from app.jobs.schemas import AdaptiveParams, RegionJobCreate, RegionSettings
 from app.jobs.submission import job_params
-from app.models import ACTIVE_JOB_STATUSES, Clinic
-from app.pagination import PAGE_LIMIT_MAX, PageRequest
-from app.recordings import store
-from app.schemas import ID_MAX, SubjectPublic, field_bounds
-from app.subjects import own_subject, subjects_page
-from app.web import figures, profile_form, sessions
+from app.models.schemas import ID_MAX, SubjectPublic, field_bounds
+from app.models.tables import ACTIVE_JOB_STATUSES, Clinic
+from app.services import profile_text, sessions
+from app.services import regions as views
+from app.services.controllers import all_controllers, subject_default
+from app.services.recordings import margins_input, store
+from app.services.subjects import own_subject, subjects_page
+from app.web import figures
 
 PLOTLY_JS_ROUTE = f"/static/plotly-{plotly.__version__}.min.js"
 SHOWN_STATES = 200  # rows of a margins answer shown in its table (the plot shows them all)
@@ -182,8 +182,8 @@ def _subject_context(session: Session, clinic: Clinic, subject_id: int, margins:
     public = SubjectPublic.model_validate(subject)
     return {
         "subject": public,
-        "profile_description": profile_form.describe(public.profile.profile),
-        "profile_rows": profile_form.profile_rows_of(public.profile.profile),
+        "profile_description": profile_text.describe(public.profile.profile),
+        "profile_rows": profile_text.profile_rows_of(public.profile.profile),
         "visit_count": len(subject.profiles),
         "recordings": store.list_recordings(session, clinic.id, subject.id, RECENT_RECORDINGS, 0, False)[0],
         "adaptive_ranges": ADAPTIVE_RANGES,

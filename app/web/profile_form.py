@@ -9,33 +9,9 @@ from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+from app.services.profile_text import MUSCLE_LABELS, PRESETS, SIDE_LABELS, TAU_FIELDS
 from engine.model.compiled import MUSCLE_NAMES, SIDES
 from engine.sim.profiles import STRENGTH_MAX, STRENGTH_MIN, TAU_SCALE_MAX, TAU_SCALE_MIN, MuscleProfile
-
-MUSCLE_LABELS = {
-    "hamstrings": "hamstrings",
-    "bifemsh": "biceps femoris, short head",
-    "glut_max": "gluteus maximus",
-    "iliopsoas": "iliopsoas",
-    "rect_fem": "rectus femoris",
-    "vasti": "vasti",
-    "gastroc": "gastrocnemius",
-    "soleus": "soleus",
-    "tib_ant": "tibialis anterior",
-}
-SIDE_LABELS = {"r": "right", "l": "left"}
-TAU_FIELDS = {
-    "tau_act_scale": "activation time constant (x healthy)",
-    "tau_deact_scale": "deactivation time constant (x healthy)",
-}
-PRESETS: dict[str, tuple[str, MuscleProfile]] = {
-    "healthy": ("healthy", MuscleProfile()),
-    "weak30": ("all muscles 30% weaker", MuscleProfile(strength=0.7)),
-    "left_weak30": ("left side 30% weaker", MuscleProfile(side_strength={"l": 0.7})),
-    "left_hemiplegia": ("left side 0% (hemiplegia)", MuscleProfile(side_strength={"l": 0.0})),
-    "slow50": ("activation and deactivation 50% slower", MuscleProfile(tau_act_scale=1.5, tau_deact_scale=1.5)),
-}
-"""The paper's patient conditions (trained/method1/profiles has the shipped regions of four of them)."""
 
 
 def strength_field(muscle: str, side: str) -> str:
@@ -148,32 +124,3 @@ def profile_rows(values: Mapping[str, str], errors: Mapping[str, str]) -> list[d
         }
         for muscle in MUSCLE_NAMES
     ]
-
-
-def profile_rows_of(profile: MuscleProfile) -> list[tuple[str, float, float]]:
-    """(muscle group, right, left) strengths of a profile, for display."""
-    vector = profile.strength_vector()
-    right, left = vector[: len(MUSCLE_NAMES)], vector[len(MUSCLE_NAMES) :]
-    return [(MUSCLE_LABELS[m], float(r), float(l)) for m, r, l in zip(MUSCLE_NAMES, right, left, strict=True)]
-
-
-def describe(profile: MuscleProfile) -> str:
-    """A profile in a phrase: a preset's name when it is one, else what differs from healthy."""
-    for label, preset in PRESETS.values():
-        if preset.strength_vector().tolist() == profile.strength_vector().tolist() and (
-            preset.tau_act_scale,
-            preset.tau_deact_scale,
-        ) == (profile.tau_act_scale, profile.tau_deact_scale):
-            return label
-    parts = []
-    vector = profile.strength_vector()
-    if len(set(vector.tolist())) == 1:
-        parts.append(f"all muscles at {100 * vector[0]:.0f}% strength")
-    else:
-        weakest = min(vector)
-        parts.append(f"strength {100 * weakest:.0f}% to {100 * max(vector):.0f}% by muscle")
-    if profile.tau_act_scale != 1 or profile.tau_deact_scale != 1:
-        parts.append(
-            f"time constants x{profile.tau_act_scale:g} (activation), x{profile.tau_deact_scale:g} (deactivation)"
-        )
-    return "; ".join(parts)

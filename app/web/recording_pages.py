@@ -9,12 +9,12 @@ from fastapi import APIRouter, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 
-from app import regions as views
 from app.api.deps import DbDep, LoggedInClinicDep, SettingsDep
 from app.core.errors import InputError, NotFoundError
-from app.recordings import importing, store
-from app.recordings.form import SUBJECT_FIELDS
-from app.subjects import own_subject
+from app.services import regions as views
+from app.services.recordings import importing, store
+from app.services.recordings.form import SUBJECT_FIELDS
+from app.services.subjects import own_subject
 from app.web import figures, time_figures
 from app.web.pages import not_found_page, render, subject_page, to_login
 from engine.recordings.trace import METHODS

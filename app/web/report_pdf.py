@@ -7,7 +7,7 @@ from typing import Any
 
 from fpdf import FPDF
 
-from app.report import summary_rows
+from app.services.report import summary_rows
 from engine.region.margins import HEEL_M, TOE_M
 
 PLOT_X_RANGE = (-0.25, 0.35)  # m, as the dashboard's plots

@@ -9,7 +9,7 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
-from app.schemas import AGE_RANGE, EARLIEST_BIRTH, HEIGHT_RANGE_M, MASS_RANGE_KG, SEXES
+from app.models.schemas import AGE_RANGE, EARLIEST_BIRTH, HEIGHT_RANGE_M, MASS_RANGE_KG, SEXES
 
 FIELDS = {
     "label": ("label", "1 to 200 characters"),

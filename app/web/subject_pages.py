@@ -9,12 +9,12 @@ from fastapi import APIRouter, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 
-from app import subjects as service
 from app.api.deps import DbDep, LoggedInClinicDep
+from app.core.db import Database
 from app.core.errors import NotFoundError
-from app.db import Database
-from app.models import Clinic
-from app.schemas import ProfileCreate, SubjectCreate, SubjectPublic, SubjectUpdate, today
+from app.models.schemas import ProfileCreate, SubjectCreate, SubjectPublic, SubjectUpdate, today
+from app.models.tables import Clinic
+from app.services import subjects as service
 from app.web import profile_form, subject_form
 from app.web.pages import not_found_page, render, to_login
 

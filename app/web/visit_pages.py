@@ -6,14 +6,15 @@ from __future__ import annotations
 from fastapi import APIRouter, Request
 from fastapi.responses import HTMLResponse, Response
 
-from app import regions as views
-from app import report as report_data
-from app import visits as visit_data
 from app.api.deps import DbDep, LoggedInClinicDep
 from app.core.errors import NotFoundError
-from app.schemas import SubjectPublic
-from app.subjects import own_subject
-from app.web import figures, profile_form, time_figures
+from app.models.schemas import SubjectPublic
+from app.services import profile_text
+from app.services import regions as views
+from app.services import report as report_data
+from app.services import visits as visit_data
+from app.services.subjects import own_subject
+from app.web import figures, time_figures
 from app.web.pages import not_found_page, render, to_login
 from app.web.report_pdf import report_pdf
 
@@ -55,7 +56,7 @@ def _visit_row(visit: visit_data.Visit, change: dict | None) -> dict:
         "version": visit.version,
         "date": visit.date.isoformat(),
         "note": visit.profile.note,
-        "profile": profile_form.describe(visit.muscle_profile),
+        "profile": profile_text.describe(visit.muscle_profile),
         "regions": [
             {"summary": views.summary(r), "reading": visit.summaries[r.id], "trials": r.figures.get("trials")}
             for r in visit.regions

@@ -8,9 +8,9 @@ from fastapi import APIRouter
 from fastapi import Path as PathParam
 
 from app.api.deps import ClinicDep, ReadSessionDep
-from app.controllers import all_controllers, controller_named
 from app.core.errors import NotFoundError
-from app.schemas import CONTROLLER_NAME_PATTERN, ControllerPublic
+from app.models.schemas import CONTROLLER_NAME_PATTERN, ControllerPublic
+from app.services.controllers import all_controllers, controller_named
 
 router = APIRouter(prefix="/controllers", tags=["controllers"])
 

@@ -9,11 +9,11 @@ from fastapi.responses import JSONResponse
 from pydantic import Field
 from sqlalchemy import or_, select
 
-from app import regions as views
 from app.api.deps import ClinicDep, DbDep, PageDep
-from app.models import Region
-from app.regions_geojson import MEDIA_TYPE, POLYGONS, feature_collection
-from app.schemas import ID_MAX
+from app.formats.regions_geojson import MEDIA_TYPE, POLYGONS, feature_collection
+from app.models.schemas import ID_MAX
+from app.models.tables import Region
+from app.services import regions as views
 
 router = APIRouter(tags=["exports"])
 

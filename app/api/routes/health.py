@@ -28,7 +28,7 @@ def health(session: ReadSessionDep, settings: SettingsDep) -> JSONResponse:
     """ok while at least one worker is alive and no running job has an expired lease; 503 otherwise."""
     from sqlalchemy import func, select
 
-    from app.models import Job
+    from app.models.tables import Job
 
     workers = queue.live_workers(session, settings.lease_seconds)
     counts = dict(session.execute(select(Job.status, func.count()).group_by(Job.status)).all())

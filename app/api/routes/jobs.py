@@ -8,13 +8,13 @@ from fastapi import APIRouter, Body, Header, HTTPException, Query, Response, sta
 
 from app.api.deps import CallerDep, ClinicDep, IdPath, PageDep, ReadSessionDep, SettingsDep, WriteSessionDep
 from app.core.errors import InputError
+from app.core.pagination import paginate
 from app.jobs import queue
 from app.jobs.listing import clinic_jobs, own_job
 from app.jobs.schemas import JobCreate, JobPublic, TrainJobCreate
 from app.jobs.submission import submit
-from app.models import JOB_STATUSES, Job
-from app.pagination import paginate
-from app.schemas import Page
+from app.models.schemas import Page
+from app.models.tables import JOB_STATUSES, Job
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 from fastapi import APIRouter, HTTPException, status
 from pydantic import BaseModel
 
-from app.accounts import list_keys, revoke_key_id
 from app.api.deps import AdminDep, IdPath, LookupsDep, ReadSessionDep, WriteSessionDep
 from app.core.errors import NotFoundError
-from app.schemas import UtcDatetime
+from app.models.schemas import UtcDatetime
+from app.services.accounts import list_keys, revoke_key_id
 
 router = APIRouter(prefix="/keys", tags=["keys"])
 

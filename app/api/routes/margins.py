@@ -12,16 +12,16 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import PlainTextResponse, Response
 from pydantic import ValidationError
 
-from app import margins_input
-from app import regions as views
 from app.api.deps import ClinicDep, DbDep, IdPath, LookupsDep, SettingsDep
+from app.core.db import Database
 from app.core.errors import InputError
 from app.core.lookups import LookupCache
-from app.db import Database
-from app.margins_csv import COLUMNS, margins_csv
-from app.models import Region
-from app.recordings.form import method_from_form, subject_from_form, subject_properties
-from app.schemas import MarginsRequest, MarginsResponse
+from app.formats.margins_csv import COLUMNS, margins_csv
+from app.models.schemas import MarginsRequest, MarginsResponse
+from app.models.tables import Region
+from app.services import regions as views
+from app.services.recordings import margins_input
+from app.services.recordings.form import method_from_form, subject_from_form, subject_properties
 
 router = APIRouter(prefix="/regions", tags=["margins"])
 

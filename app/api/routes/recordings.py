@@ -11,18 +11,18 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import PlainTextResponse, Response
 from sqlalchemy.orm import Session
 
-from app import regions as views
-from app import subjects as subject_service
 from app.api.deps import ClinicDep, DbDep, IdPath, PageDep, SettingsDep
+from app.core.db import Database
 from app.core.errors import InputError, NotFoundError
-from app.db import Database
-from app.margins_csv import margins_csv
-from app.recordings import importing, store
-from app.recordings.form import subject_properties
-from app.recordings.models import Recording
-from app.recordings.reading import FORMATS
-from app.recordings.schemas import RecordingDetail, RecordingSummary
-from app.schemas import ID_MAX, Page
+from app.formats.margins_csv import margins_csv
+from app.models.recordings import Recording
+from app.models.schemas import ID_MAX, Page
+from app.services import regions as views
+from app.services import subjects as subject_service
+from app.services.recordings import importing, store
+from app.services.recordings.form import subject_properties
+from app.services.recordings.reading import FORMATS
+from app.services.recordings.schemas import RecordingDetail, RecordingSummary
 from engine.recordings.trace import METHODS
 from engine.region.margins import RegionMargin
 

@@ -7,12 +7,12 @@ from typing import Annotated
 from fastapi import APIRouter, Query
 from fastapi.responses import PlainTextResponse
 
-from app import regions as views
 from app.api.deps import ClinicDep, IdPath, IdQuery, PageDep, ReadSessionDep
 from app.core.config import DEFAULT_CONTROLLER
 from app.core.errors import NotFoundError
-from app.pagination import paginate
-from app.schemas import CONTROLLER_NAME_PATTERN, Page, RegionComparison, RegionPublic, RegionSummary
+from app.core.pagination import paginate
+from app.models.schemas import CONTROLLER_NAME_PATTERN, Page, RegionComparison, RegionPublic, RegionSummary
+from app.services import regions as views
 
 router = APIRouter(prefix="/regions", tags=["regions"])
 

@@ -5,8 +5,6 @@ from __future__ import annotations
 from fastapi import APIRouter, Response, status
 from sqlalchemy import event
 
-from app import regions as region_views
-from app import subjects as service
 from app.api.deps import (
     ClinicDep,
     LookupsDep,
@@ -16,9 +14,9 @@ from app.api.deps import (
     SubjectForUpdateDep,
     WriteSessionDep,
 )
+from app.core.pagination import paginate
 from app.jobs import queue
-from app.pagination import paginate
-from app.schemas import (
+from app.models.schemas import (
     Page,
     ProfileCreate,
     ProfilePublic,
@@ -28,6 +26,8 @@ from app.schemas import (
     SubjectPublic,
     SubjectUpdate,
 )
+from app.services import regions as region_views
+from app.services import subjects as service
 
 router = APIRouter(prefix="/subjects", tags=["subjects"])
 

@@ -9,11 +9,11 @@ from sqlalchemy.orm import Session
 from starlette.datastructures import FormData, UploadFile
 
 from app.core.errors import InputError, NotFoundError
-from app.models import Subject
-from app.recordings import store
-from app.recordings.form import as_422, form_number, form_text, subject_from_form
-from app.recordings.reading import read_upload, reader_options
-from app.subjects import own_subject
+from app.models.tables import Subject
+from app.services.recordings import store
+from app.services.recordings.form import as_422, form_number, form_text, subject_from_form
+from app.services.recordings.reading import read_upload, reader_options
+from app.services.subjects import own_subject
 from engine.recordings.platform import PlatformRecording, RecordingError
 from engine.recordings.trace import ComTrace, com_traces
 from engine.recordings.trace import Subject as PlatformSubject

@@ -9,11 +9,11 @@ from datetime import date
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from app import regions as views
-from app.models import Profile, Region, Subject
-from app.recordings import store
-from app.recordings.models import Recording
-from app.schemas import ClinicalSummary
+from app.models.recordings import Recording
+from app.models.schemas import ClinicalSummary
+from app.models.tables import Profile, Region, Subject
+from app.services import regions as views
+from app.services.recordings import store
 from engine.sim.profiles import MuscleProfile
 
 

@@ -1,6 +1,6 @@
 """Dashboard login sessions, kept server-side: the cookie holds an opaque random token, the database its SHA-256,
 the user, the key the login used, a form (CSRF) token and the expiry. Logout deletes the row; revoking the key
-deletes its sessions (app.accounts)."""
+deletes its sessions (app.services.accounts)."""
 
 from __future__ import annotations
 
@@ -12,11 +12,11 @@ from datetime import datetime, timedelta
 from fastapi.concurrency import run_in_threadpool
 from sqlalchemy import delete, select
 
-from app.accounts import Caller
+from app.core.db import Database
 from app.core.lookups import LookupCache
-from app.db import Database
-from app.models import ApiKey, Clinic, User, utcnow
-from app.service_tables import DashboardSession
+from app.models.service import DashboardSession
+from app.models.tables import ApiKey, Clinic, User, utcnow
+from app.services.accounts import Caller
 
 SESSION_COOKIE = "balance_session"
 

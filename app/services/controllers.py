@@ -4,15 +4,20 @@ clinic trained (that clinic's only). A train job reserves its name when it is qu
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 from sqlalchemy import and_, or_, select
 from sqlalchemy.orm import Session
 
 from app.core.config import DEFAULT_CONTROLLER, SUBJECT_CONTROLLER
 from app.core.errors import InputError
-from app.jobs.schemas import ControllerChoice
-from app.models import ACTIVE_JOB_STATUSES, Controller, Job
+from app.models.tables import ACTIVE_JOB_STATUSES, Controller, Job
 from engine.provenance import BASELINE, CONTROLLER_FILE, controller_hash
+
+ControllerChoice = Literal["requested", "conditioned", "fallback", "default"]
+"""How a region or evaluate job's controller was chosen (job_controller): the request named
+it; a subject's job got the conditioned SUBJECT_CONTROLLER; a subject's job got DEFAULT_CONTROLLER, the
+conditioned one not being installed; a job without a subject got DEFAULT_CONTROLLER."""
 
 
 def _visible(clinic_id: int | None):

@@ -9,7 +9,7 @@ from typing import Any, TypeVar
 from sqlalchemy import Select, func, select
 from sqlalchemy.orm import Session
 
-from app.schemas import Page
+from app.models.schemas import Page
 
 T = TypeVar("T")
 PAGE_LIMIT_MAX = 500

@@ -6,7 +6,7 @@ from typing import Any
 
 from pydantic import BaseModel, Field
 
-from app.schemas import UtcDatetime
+from app.models.schemas import UtcDatetime
 
 
 class RecordingSummary(BaseModel):

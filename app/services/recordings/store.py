@@ -9,7 +9,7 @@ import numpy as np
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session, undefer
 
-from app.recordings.models import Recording
+from app.models.recordings import Recording
 from engine.model.constants import GRAVITY
 from engine.recordings.platform import PlatformRecording
 from engine.recordings.trace import METHODS, ComTrace, Subject, trace_difference, trace_figures

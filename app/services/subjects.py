@@ -6,9 +6,9 @@ from sqlalchemy import Select, select
 from sqlalchemy.orm import Session, selectinload
 
 from app.core.errors import NotFoundError
-from app.models import Profile, Subject
-from app.pagination import PageRequest, paginate
-from app.schemas import Page, SubjectCreate, SubjectPublic, SubjectUpdate, VisitFields, today
+from app.core.pagination import PageRequest, paginate
+from app.models.schemas import Page, SubjectCreate, SubjectPublic, SubjectUpdate, VisitFields, today
+from app.models.tables import Profile, Subject
 from engine.sim.profiles import MuscleProfile
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 from starlette.datastructures import FormData
 
 from app.core.errors import InputError
-from app.margins_input import check_table
-from app.recordings.form import form_number, form_text
+from app.services.recordings.form import form_number, form_text
+from app.services.recordings.margins_input import check_table
 from engine.recordings import bds
 from engine.recordings.c3d import AXES, read_c3d_bytes
 from engine.recordings.platform import PlatformRecording

@@ -24,15 +24,15 @@ from pathlib import Path
 import httpx
 import numpy as np
 
-from app import migrate
-from app.accounts import create_user
 from app.bootstrap import import_reference
-from app.controllers import controller_named, register_shipped
+from app.core import migrate
 from app.core.config import DEFAULT_CONTROLLER, Settings
-from app.db import Database
-from app.models import Controller, Region
-from app.schemas import SubjectCreate
-from app.subjects import create_subject
+from app.core.db import Database
+from app.models.schemas import SubjectCreate
+from app.models.tables import Controller, Region
+from app.services.accounts import create_user
+from app.services.controllers import controller_named, register_shipped
+from app.services.subjects import create_subject
 from engine.model.constants import upright_omega
 from engine.provenance import BASELINE
 

@@ -11,8 +11,8 @@ import re
 import numpy as np
 
 from app.core.errors import InputError
-from app.recordings.form import SUBJECT_FIELDS, allowed, as_422
-from app.schemas import MarginsRequest
+from app.models.schemas import MarginsRequest
+from app.services.recordings.form import SUBJECT_FIELDS, allowed, as_422
 from engine.recordings import bds
 from engine.recordings.platform import RecordingError
 from engine.recordings.table import SEPARATORS, read_table, separator_of, split

@@ -20,12 +20,12 @@ from pathlib import Path
 import httpx
 from sqlalchemy import func, select
 
-from app.accounts import create_user
-from app.bench import _free_port, machine, serving
+from app.benchmarks.api import _free_port, machine, serving
 from app.bootstrap import backfill_margin_grids, prepare
 from app.core.config import DEFAULT_CONTROLLER, Settings
-from app.db import Database
-from app.models import Job
+from app.core.db import Database
+from app.models.tables import Job
+from app.services.accounts import create_user
 
 POLL_S = 0.1
 FINISHED = ("succeeded", "failed", "cancelled")

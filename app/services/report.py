@@ -9,12 +9,12 @@ from typing import Any
 
 from sqlalchemy.orm import Session
 
-from app import regions as views
-from app import visits as visit_data
 from app.core.errors import NotFoundError
-from app.models import Region, Subject, utcnow
-from app.schemas import ClinicalSummary, SubjectPublic
-from app.web import profile_form
+from app.models.schemas import ClinicalSummary, SubjectPublic
+from app.models.tables import Region, Subject, utcnow
+from app.services import profile_text
+from app.services import regions as views
+from app.services import visits as visit_data
 from engine.region.figure import outline
 
 
@@ -42,8 +42,8 @@ def visit_report(session: Session, subject: Subject, version_number: int) -> dic
         "visit": {"version": visit.version, "date": visit.date.isoformat(), "note": visit.profile.note},
         "visit_count": len(visits),
         "profile": {
-            "description": profile_form.describe(profile),
-            "rows": profile_form.profile_rows_of(profile),
+            "description": profile_text.describe(profile),
+            "rows": profile_text.profile_rows_of(profile),
             "tau_act_scale": profile.tau_act_scale,
             "tau_deact_scale": profile.tau_deact_scale,
             "digest": visit.profile.digest,

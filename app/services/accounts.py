@@ -8,9 +8,9 @@ from datetime import datetime
 from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
 
-from app.models import ROLES, ApiKey, Clinic, User, utcnow
-from app.security import PREFIX_SHOWN, hash_api_key, new_api_key
-from app.service_tables import DashboardSession
+from app.core.security import PREFIX_SHOWN, hash_api_key, new_api_key
+from app.models.service import DashboardSession
+from app.models.tables import ROLES, ApiKey, Clinic, User, utcnow
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ import numpy as np
 import shapely
 from sqlalchemy.orm import Session
 
-from app.service_tables import MarginGrid
+from app.models.service import MarginGrid
 from engine.region.geometry import from_geojson, scale_velocity
 from engine.region.margins import RegionMargin
 

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 from datetime import UTC
 
-from app import regions as views
-from app.models import Region
+from app.models.tables import Region
+from app.services import regions as views
 
 POLYGONS = ("pbr", "br", "coverage", "adaptive")
 MEDIA_TYPE = "application/geo+json"

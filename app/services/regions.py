@@ -12,11 +12,11 @@ from shapely.geometry.base import BaseGeometry
 from sqlalchemy import Select, and_, or_, select
 from sqlalchemy.orm import Session, object_session
 
-from app import margin_grids
 from app.core.errors import NotFoundError
-from app.models import ACTIVE_JOB_STATUSES, Controller, Job, Region
-from app.profile_adaptation import adaptation_fields
-from app.schemas import AreaComparison, ClinicalSummary, RegionComparison, RegionPublic, RegionSummary
+from app.models.schemas import AreaComparison, ClinicalSummary, RegionComparison, RegionPublic, RegionSummary
+from app.models.tables import ACTIVE_JOB_STATUSES, Controller, Job, Region
+from app.services import margin_grids
+from app.services.profile_adaptation import adaptation_fields
 from engine.region.geometry import from_geojson, iou
 from engine.region.margins import RegionMargin, state_margins, trajectory_summary
 from engine.region.summary import clinical_summary

@@ -1,0 +1,1 @@
+"""Benchmarks of the running service (`balance bench api`, `balance bench subject-region`)."""

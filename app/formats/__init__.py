@@ -1,0 +1,1 @@
+"""File formats the service writes: margins as CSV, regions as GeoJSON."""

@@ -1,0 +1,1 @@
+"""The service's data: database tables (tables, service, recordings) and API bodies (schemas)."""

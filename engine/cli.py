@@ -469,6 +469,9 @@ def command_line() -> CommandLine:
     ma.add_argument("--poses", required=True, help="CSV with hip_flexion_r_deg, knee_angle_r_deg, ankle_angle_r_deg")
     ma.add_argument("--json", action="store_true", help=JSON_HELP)
     ma.set_defaults(fn=cmd_model_moment_arms)
+    from engine.human.cli_strength import add_strength_parser
+
+    add_strength_parser(model)
 
     sim = sub.add_parser("simulate", help="one trial of a controller, written as CSV and an OpenSim .mot")
     sim.add_argument(
@@ -503,9 +506,7 @@ def command_line() -> CommandLine:
     sim.add_argument(
         "--profile", help="JSON muscle profile of a subject (strength and time-constant scales); healthy by default"
     )
-    sim.add_argument(
-        "--out", required=True, help="output directory (com.csv, joints.csv, joints.mot, activations.csv)"
-    )
+    sim.add_argument("--out", required=True, help="output directory (com.csv, joints.csv, joints.mot, activations.csv)")
     sim.add_argument("--json", action="store_true", help=JSON_HELP)
     sim.set_defaults(fn=cmd_simulate)
 
@@ -653,6 +654,10 @@ def command_line() -> CommandLine:
     pg.add_argument("--out", help="the page's path (default: beside the data, e.g. region.html)")
     pg.add_argument("--json", action="store_true", help=JSON_HELP)
     pg.set_defaults(fn=cmd_page)
+
+    from engine.protocols.cli import add_protocol_parser
+
+    add_protocol_parser(sub)
 
     bench = sub.add_parser("bench", help="benchmarks").add_subparsers(dest="bench_command", required=True)
     bs = bench.add_parser("sim", help="physics throughput, open and closed loop, one and two cores")

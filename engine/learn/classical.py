@@ -31,6 +31,7 @@ from engine.model.constants import GRAVITY
 from engine.provenance import CLASSICAL
 from engine.sim.config import EnvConfig
 from engine.sim.coordination import Coordinator, ExactCoordinator
+from engine.sim.latency import delay_steps
 from engine.sim.statics import standing_qpos, static_holding
 
 
@@ -50,12 +51,18 @@ class LQRConfig:
     """Ankle target offset (rad) of the same cost: r = 1 / max_target_offset^2."""
 
 
-def pendulum_matrices(mass: float, height: float, kp: float, kv: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact zero-order-hold discretisation over dt of the two-ankle pendulum of the module docstring:
-    A (2, 2), B (2, 1) with s_{k+1} = A s_k + B u_k."""
+def pendulum_continuous(mass: float, height: float, kp: float, kv: float) -> tuple[np.ndarray, np.ndarray]:
+    """The two-ankle pendulum of the module docstring in continuous time: A (2, 2), B (2, 1), s' = A s + B u."""
     inertia = mass * height**2
     a = np.array([[0.0, 1.0], [(mass * GRAVITY * height - 2 * kp) / inertia, -2 * kv / inertia]])
     b = np.array([[0.0], [2 * kp / inertia]])
+    return a, b
+
+
+def pendulum_matrices(mass: float, height: float, kp: float, kv: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretisation over dt of the two-ankle pendulum of the module docstring:
+    A (2, 2), B (2, 1) with s_{k+1} = A s_k + B u_k."""
+    a, b = pendulum_continuous(mass, height, kp, kv)
     augmented = np.zeros((3, 3))  # exp([[a, b], [0, 0]] dt) holds A and B
     augmented[:2, :2], augmented[:2, 2:] = a, b
     phi = expm(augmented * dt)
@@ -76,6 +83,8 @@ class LQRController:
     env_config: EnvConfig = field(default_factory=EnvConfig)
     lqr: LQRConfig = field(default_factory=LQRConfig)
     name: str = CLASSICAL
+    predictor: bool = True
+    """Under a latency (env_config.latency_ms), feed back the state predicted for now from the sensed one."""
 
     def __post_init__(self) -> None:
         if not self.env_config.symmetric_action:
@@ -104,6 +113,17 @@ class LQRController:
         c = self.lqr
         q = np.diag([1 / c.max_angle**2, 1 / c.max_angular_velocity**2])
         self.gain = lqr_gain(a, b, q, 1 / c.max_target_offset**2)[0]
+        self.predicts = self.predictor and self.env_config.latency_ms > 0
+        self.prediction = np.eye(2)
+        """(2, 2): the lean state now from the sensed one (used when `predicts`)."""
+        if self.predicts:
+            delay = delay_steps(np.array([self.env_config.latency_ms]), m.opt.timestep)[0][0] * m.opt.timestep
+            kp, kv = self.env_config.kp, self.env_config.kv
+            ac, _ = pendulum_continuous(float(m.body_subtreemass[1]), self.height, kp, kv)
+            # Over the delay the body moved as the PD-held pendulum about the posture's targets. (The closed
+            # loop's flow, with this same feedback, predicts it so damped that the gains fall by 2.7 and the
+            # feet lift: docs/latency-and-protocols.md.)
+            self.prediction = expm(ac * delay)
 
     def com_state(self, obs: np.ndarray) -> np.ndarray:
         """obs (N, >= 28) -> (N, 2): COM x relative to the mean foot COM at the start (m), COM x velocity."""
@@ -115,6 +135,8 @@ class LQRController:
     def targets(self, obs: np.ndarray) -> np.ndarray:
         com = self.com_state(obs)
         lean = np.stack([(com[:, 0] - self.rest_x) / self.height, com[:, 1] / self.height], axis=1)
+        if self.predicts:
+            lean = lean @ self.prediction.T
         out = np.tile(self.feedforward, (obs.shape[0], 1))
         out[:, 2] -= lean @ self.gain
         return out

@@ -16,6 +16,7 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
+from engine.human.body import body_from_dict
 from engine.learn.ppo import ActorCritic, PPOConfig, RunningNorm
 from engine.model.compiled import moment_support
 from engine.provenance import BASELINE, BUILT_IN_CONTROLLERS, CLASSICAL, CONTROLLER_FILE
@@ -107,6 +108,7 @@ def env_config_from_dict(d: dict) -> EnvConfig:
     d["initial_state"] = InitialStateDistribution(**d["initial_state"])
     d["reward"] = RewardConfig(**d["reward"])
     d["target_posture"] = tuple(d["target_posture"])
+    d["body"] = body_from_dict(d.get("body"))
     return EnvConfig(**d)
 
 
@@ -220,6 +222,14 @@ def profile_adaptation(spec: str | Path, profile: MuscleProfile) -> str:
         return "within its training range" if ProfileDistribution(**distribution).covers(profile) else "extrapolation"
     trained_on = MuscleProfile(**metadata["profile"]) if metadata.get("profile") else MuscleProfile()
     return "trained on this profile" if trained_on.same_muscles(profile) else "not adapted"
+
+
+def with_latency(controller: Controller, latency_ms: float) -> Controller:
+    """The controller driving a body of this sensorimotor latency (ms): its env_config's latency_ms replaced
+    (a classical controller rebuilds its predictor for it)."""
+    if controller.env_config.latency_ms == latency_ms:
+        return controller
+    return replace(controller, env_config=replace(controller.env_config, latency_ms=float(latency_ms)))  # type: ignore[type-var]
 
 
 def make_env(controller: Controller, n_envs: int, seed: int | None = None, muscles=None) -> BatchedBalanceEnv:

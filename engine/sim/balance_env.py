@@ -14,6 +14,9 @@ velocities. The planar model has no y. The free pelvis (EnvConfig.pelvis_joint) 
 feet's edges, so its observation goes on with the same COMs' y (relative to the mean initial foot COM y)
 and y velocities (14 more): the paper's CPN observes the COMs in 3D. Then, when the config asks for them,
 the filtered targets (target_smoothing_s) and the environment's muscle profile (profile_observation).
+Under a sensorimotor latency (EnvConfig.latency_ms, set_latency) the body's part is the state that long
+ago, from delay lines at the physics rate (engine.sim.senses); observation_history stacks it at k control
+steps, newest first. With no latency and no history nothing is delayed: the paper model, bit for bit.
 """
 
 from __future__ import annotations
@@ -27,11 +30,14 @@ from engine.model.pelvis import pelvis_pitch
 from engine.model.world import WorldViews, load_world, mass_matrix_gather, world_views
 from engine.sim.config import EnvConfig, action_dim, observation_dim
 from engine.sim.coordination import Coordinator, ExactCoordinator
+from engine.sim.latency import check_latency
 from engine.sim.muscles import MuscleParameters
 from engine.sim.profiles import ProfileDistribution, profile_features
 from engine.sim.rewards import reward_terms
 from engine.sim.rsi import initialise_state
+from engine.sim.senses import DelayedSenses
 from engine.sim.step_kernels import apply_excitations, coordination_terms
+from engine.sim.support import SupportMotion
 
 TERMINATION_REASONS = ("none", "fall", "slide", "lift", "nonfinite", "time_limit", "settled")
 """Why an episode ended. `settled` is only used by trial runners that stop a trial early once it has come
@@ -58,6 +64,20 @@ class BatchedBalanceEnv:
         """One copy's model: its sizes and indices hold for every environment."""
         self.index: ModelIndex = model_index(self.model)
         self.world = load_world(n_envs, self.config.pelvis_joint)
+        if self.config.platform:  # the platform variant: the same bipeds and indices, one dof more each
+            from engine.model.platform import load_platform_model, load_platform_world, platform_dof
+
+            self.model = load_platform_model(self.config.pelvis_joint)
+            self.index = model_index(self.model)
+            self.world = load_platform_world(n_envs, self.config.pelvis_joint)
+            self.platform_dof = platform_dof(self.model)
+            self.support = SupportMotion(n_envs)
+            """Each environment's platform translation (engine.sim.support); set it before a reset."""
+        self.length_scale = 1.0 if self.config.body is None else self.config.body.length_scale
+        if self.config.body is not None:  # the human model: the single model and every copy scaled in place
+            from engine.human.scaling import scale_env_models
+
+            scale_env_models(self.model, self.world, self.config.body, n_envs)
         self.data = mujoco.MjData(self.world)
         self.views: WorldViews = world_views(self.model, self.world, self.data)
         """Environment i's rows of the world's MjData (live: they move on after the environment ends)."""
@@ -68,7 +88,7 @@ class BatchedBalanceEnv:
         self._foot_rows = np.array(self.index.foot_bodies) - 1  # rows of views.xpos
         self.n_envs = n_envs
         self.coordinator = coordinator or ExactCoordinator()
-        self.healthy = MuscleParameters.from_tables()
+        self.healthy = MuscleParameters.from_tables() if self.config.body is None else _human(self.config.body)
         self.muscles = muscles or self.healthy
         """The muscles given at construction; with `profiles`, the environments' own are in muscle_table."""
         self.profiles = profiles
@@ -80,7 +100,7 @@ class BatchedBalanceEnv:
         self.substeps = round(1.0 / (self.config.control_hz * self.dt))
         self.max_control_steps = round(self.config.episode_seconds * self.config.control_hz)
         self.rng = np.random.default_rng(seed)
-        self.omega = upright_omega()
+        self.omega = upright_omega() / np.sqrt(self.length_scale)  # the COM height scales with the body
         ranges = self.model.jnt_range[self.model.dof_jntid[self.index.actuated_dofs]]
         self._joint_bounds = (ranges[:, 0].copy(), ranges[:, 1].copy())
         ranges = ranges[:3] if self.config.symmetric_action else ranges
@@ -137,6 +157,13 @@ class BatchedBalanceEnv:
         self.coordination_log: list[tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
         """When a list, one random physics step of every control step appends (A, b, tau) of the live
         environments (float32): the MCN's training tuples, as MASS logs them."""
+        self.latency_ms = np.full(n, self.config.latency_ms)
+        """(N,) each environment's sensorimotor latency (ms; engine.sim.latency), set by set_latency."""
+        self.senses: DelayedSenses | None = None
+        """The delay lines (engine.sim.senses), once any environment has a latency or the observation stacks
+        history; None otherwise, and then the controller senses the current state (the paper)."""
+        if self.config.latency_ms > 0 or self.config.observation_history > 1:
+            self._start_senses()
 
     # ----------------------------------------------------------------------------------- set-up
     @property
@@ -155,10 +182,13 @@ class BatchedBalanceEnv:
         self,
         mask: np.ndarray | None = None,
         initial_ankle: np.ndarray | None = None,
+        initial_activation: np.ndarray | None = None,
     ) -> np.ndarray:
         """Reset the environments in `mask` (all by default) by Algorithm 1; returns all observations.
 
         initial_ankle (k, 2) gives (angle, velocity) per reset environment instead of sampling them.
+        initial_activation (k, 18) gives their muscles' activations at t = 0 (engine.protocols: an unexpected
+        perturbation) instead of the first step's excitations (the paper's anticipation).
         """
         mask = np.ones(self.n_envs, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
         ids = np.flatnonzero(mask)
@@ -171,10 +201,15 @@ class BatchedBalanceEnv:
             initialise_state(self.model, d, self.index, float(angle[k]), float(velocity[k]))
             v.qpos[i], v.qvel[i], v.qacc_warmstart[i], v.ctrl[i] = d.qpos, d.qvel, d.qacc_warmstart, 0.0
             v.qfrc_constraint[i] = d.qfrc_constraint  # stable PD reads it before the next mj_step2
+        if self.config.platform:
+            self.sim_time[ids] = 0.0
+            self._drive_support(ids, self.sim_time)
         mujoco.mj_step1(self.world, self.data)  # the other copies' results do not change
         self._read(ids)
         if self.profiles is not None:
             self.set_profiles(ids, *self.profiles.sample(self.rng, ids.size))
+            if self.profiles.draws_latency:  # drawn after the muscles: earlier trainings' draws are unchanged
+                self.set_latency(ids, self.profiles.sample_latency(self.rng, ids.size))
         self.initial_ankle[ids] = np.stack([angle, velocity], axis=-1)
         self.foot_start[ids] = self._foot_positions(ids)
         self.origin_x[ids] = self.foot_start[ids, :, 0].mean(axis=1)
@@ -182,6 +217,9 @@ class BatchedBalanceEnv:
         self.activation[ids] = 0.0
         self.step_activation[ids] = 0.0
         self.fresh[ids] = True
+        if initial_activation is not None:
+            self.activation[ids] = np.asarray(initial_activation, dtype=float).reshape(ids.size, -1)
+            self.fresh[ids] = False
         self.alive[ids] = True
         self.reason[ids] = 0
         self.control_step[ids] = 0
@@ -191,6 +229,8 @@ class BatchedBalanceEnv:
         low, high = self._joint_bounds
         self.smoothed[ids] = np.clip(self.qpos[np.ix_(ids, self.index.actuated_qpos)], low, high)
         self.coordinator.reset(mask)
+        if self.senses is not None:
+            self.senses.fill(ids, self.sensors, self._pd_positions, self.qvel)
         return self.observation()
 
     def set_profiles(
@@ -200,6 +240,28 @@ class BatchedBalanceEnv:
         for i, s, ta, td in zip(ids, strength, tau_act_scale, tau_deact_scale, strict=True):
             self.muscle_table[i] = self.healthy.scaled(s, ta, td).packed
         self.profile[ids] = profile_features(strength, tau_act_scale, tau_deact_scale)
+
+    def set_latency(self, ids: np.ndarray, latency_ms: np.ndarray) -> None:
+        """Give environments `ids` (k,) these sensorimotor latencies (k,) ms, each 0 or in 40-250."""
+        ids = np.asarray(ids, dtype=np.int64).reshape(-1)
+        latency_ms = np.broadcast_to(np.asarray(latency_ms, dtype=float), ids.shape)
+        for value in latency_ms:
+            check_latency(value)
+        self.latency_ms[ids] = latency_ms
+        if self.senses is None and latency_ms.any():
+            self._start_senses()
+        if self.senses is not None:
+            self.senses.set_latency(ids, latency_ms)
+
+    def _start_senses(self) -> None:
+        ix = self.index
+        columns = np.concatenate([ix.sensor_body_pos.ravel(), ix.sensor_body_vel.ravel()])
+        c = self.config
+        self.senses = DelayedSenses(
+            self.n_envs, self.model.nv, columns, c.observation_history, self.substeps, self.dt, c.pd_latency_fraction
+        )
+        self.senses.set_latency(np.arange(self.n_envs), self.latency_ms)
+        self.senses.fill(np.arange(self.n_envs), self.sensors, self._pd_positions, self.qvel)
 
     def _features_of(self, muscles: MuscleParameters) -> np.ndarray:
         strength = muscles.max_force / self.healthy.max_force
@@ -283,11 +345,21 @@ class BatchedBalanceEnv:
             rows = ids
         self.views.ctrl[rows] = self.force[rows]
         mujoco.mj_step2(self.world, self.data)
+        if self.config.platform:  # prescribed before mj_step1 sets up the next step's contacts from it
+            self._drive_support(ids, self.sim_time + self.dt)
         mujoco.mj_step1(self.world, self.data)
         self._read(ids)
+        if self.senses is not None:
+            self.senses.push(ids, self.sensors, self._pd_positions, self.qvel)
         self.sim_time[rows] += self.dt
         self.step_activation[rows] += self.activation[rows]
         self._physics_steps[rows] += 1.0
+
+    def _drive_support(self, ids: np.ndarray, time: np.ndarray) -> None:
+        """Set environments `ids`' platform slide to its prescribed position and velocity at time (N,) s."""
+        x, v = self.support.state(time)
+        self.views.qpos[ids, self.platform_dof] = x[ids]
+        self.views.qvel[ids, self.platform_dof] = v[ids]
 
     def _advance_targets(self, ids: np.ndarray) -> None:
         """Advance the target filter of environments `ids` one physics step towards the policy's command and
@@ -316,8 +388,8 @@ class BatchedBalanceEnv:
             self._mass_gather,
             self.bias,
             self.constraint,
-            self._pd_positions,
-            self.qvel,
+            self.senses.q if self.senses is not None and self.senses.delays_pd else self._pd_positions,
+            self.senses.v if self.senses is not None and self.senses.delays_pd else self.qvel,
             self.target,
             self._kp,
             self._kv,
@@ -380,8 +452,10 @@ class BatchedBalanceEnv:
     def _check_termination(self, ids: np.ndarray) -> None:
         c = self.config
         feet = self._foot_positions(ids) - self.foot_start[ids]
+        if self.config.platform:  # a slide is the feet moving on the platform
+            feet[:, :, 0] -= self.qpos[ids, self.platform_dof][:, None]
         finite = np.isfinite(self.sensors[ids]).all(axis=1) & np.isfinite(self.qvel[ids]).all(axis=1)
-        fall = self.qpos[ids, self.index.pelvis_height_qpos] < c.fall_height
+        fall = self.qpos[ids, self.index.pelvis_height_qpos] < c.fall_height * self.length_scale
         slide = np.abs(feet[:, :, :2]).max(axis=(1, 2)) > c.slide_limit  # forward, backward or sideways
         lift = feet[:, :, 2].max(axis=1) > c.lift_limit
         codes = [TERMINATION_REASONS.index(name) for name in ("nonfinite", "fall", "slide", "lift")]
@@ -401,20 +475,35 @@ class BatchedBalanceEnv:
 
     # ----------------------------------------------------------------------------------- read-outs
     def observation(self) -> np.ndarray:
-        ix = self.index
-        pos = self.sensors[:, ix.sensor_body_pos][:, :, [0, 2]].copy()  # (N, 7, 2)
-        pos[:, :, 0] -= self.origin_x[:, None]
-        vel = self.sensors[:, ix.sensor_body_vel][:, :, [0, 2]]
-        parts = [pos.reshape(self.n_envs, -1), vel.reshape(self.n_envs, -1)]
-        if self.config.pelvis_joint == "free":
-            parts.append(self.sensors[:, ix.sensor_body_pos[:, 1]] - self.origin_y[:, None])
-            parts.append(self.sensors[:, ix.sensor_body_vel[:, 1]])
+        parts = [p for snapshot in range(self.config.observation_history) for p in self._body_observation(snapshot)]
         if self.config.target_smoothing_s > 0:
             parts.append(self.smoothed[:, : self.action_dim])
         if self.config.profile_observation:
             parts.append(self.profile)
+            if self.config.latency_observation:
+                parts.append(self.latency_ms[:, None] / 1000.0)
         obs = np.concatenate(parts, axis=1)
         return np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
+
+    def _body_observation(self, snapshot: int) -> list[np.ndarray]:
+        """The body's observation blocks (N, 14) x 2 (and (N, 7) x 2 lateral), as the controller senses it
+        `snapshot` control steps before its newest sensing (the current state when nothing is delayed). On the
+        platform, x and its velocity are relative to the platform as it was then."""
+        ix = self.index
+        sensors = self.sensors if self.senses is None else self.senses.sensed(snapshot, self.sensors)
+        pos = sensors[:, ix.sensor_body_pos][:, :, [0, 2]].copy()  # (N, 7, 2)
+        pos[:, :, 0] -= self.origin_x[:, None]
+        vel = sensors[:, ix.sensor_body_vel][:, :, [0, 2]]
+        if self.config.platform:
+            lag = 0.0 if self.senses is None else (self.senses.slow + snapshot * self.substeps) * self.dt
+            support_x, support_v = self.support.state(self.sim_time - lag)
+            pos[:, :, 0] -= support_x[:, None]
+            vel[:, :, 0] -= support_v[:, None]
+        parts = [pos.reshape(self.n_envs, -1), vel.reshape(self.n_envs, -1)]
+        if self.config.pelvis_joint == "free":
+            parts.append(sensors[:, ix.sensor_body_pos[:, 1]] - self.origin_y[:, None])
+            parts.append(sensors[:, ix.sensor_body_vel[:, 1]])
+        return parts
 
     def com_state(self) -> np.ndarray:
         """(N, 2): COM x relative to the mean x of the two ankle joints (m), and COM x velocity (m/s)."""
@@ -445,6 +534,13 @@ class BatchedBalanceEnv:
             + self.sensors[:, ix.sensor_com_vel.start] / self.omega
             - foot_x,
         }
+
+
+def _human(body) -> MuscleParameters:
+    """The human model's healthy muscles for a body (engine.human.calibration)."""
+    from engine.human.calibration import human_reference_muscles
+
+    return human_reference_muscles(body)
 
 
 def _excitations_for(

@@ -9,7 +9,9 @@ from typing import Annotated, get_args
 import numpy as np
 from annotated_types import Ge, Interval
 
+from engine.human.body import Body
 from engine.model.mjcf import PelvisJoint
+from engine.sim.latency import check_latency
 from engine.sim.profiles import PROFILE_FEATURES
 from engine.sim.rewards import RewardConfig
 from engine.sim.rsi import InitialStateDistribution
@@ -58,10 +60,29 @@ class EnvConfig:
     the two time-constant scales) to the observation: a controller conditioned on the patient."""
     initial_state: InitialStateDistribution = field(default_factory=InitialStateDistribution)
     reward: RewardConfig = field(default_factory=RewardConfig)
+    latency_ms: float = 0.0
+    """Sensorimotor latency (ms; engine.sim.latency): the observations sense the body this long ago, stable
+    PD's joint feedback a reflex's share of it. 0 (the paper model) or 40-250; environments may be given
+    their own (BatchedBalanceEnv.set_latency)."""
+    pd_latency_fraction: Annotated[float, Interval(ge=0.0, le=1.0)] = 0.0
+    """The share of latency_ms by which stable PD's joint feedback is delayed (engine.sim.latency: 0, the
+    muscles' intrinsic impedance; REFLEX_FRACTION, a short-latency stretch reflex)."""
+    observation_history: Annotated[int, Ge(1)] = 1
+    """Body observations stacked, one per control step, newest first (1: the current one only, the paper)."""
+    latency_observation: bool = False
+    """With profile_observation, append the environment's latency (s) to the observed profile."""
+    platform: bool = False
+    """Stand on a platform that can translate (engine.model.platform) instead of the fixed floor."""
+    body: Body | None = None
+    """The human model's body (engine.human.body: height, mass, sex): every copy scaled to it in place and the
+    healthy muscles its calibrated reference (engine.human.calibration). None: the paper model, unchanged."""
 
     def __post_init__(self) -> None:
         if self.pelvis_joint not in get_args(PelvisJoint):
             raise ValueError(f"pelvis_joint must be one of {get_args(PelvisJoint)}, got {self.pelvis_joint!r}")
+        check_latency(self.latency_ms)
+        if self.observation_history < 1:
+            raise ValueError(f"observation_history must be at least 1, got {self.observation_history}")
 
 
 def action_dim(config: EnvConfig) -> int:
@@ -70,8 +91,10 @@ def action_dim(config: EnvConfig) -> int:
 
 
 def observation_dim(config: EnvConfig) -> int:
-    """The body's 28 values (and 14 lateral ones with the free pelvis), then the filtered targets of the
-    action's joints when smoothing is on, then the muscle profile when the controller observes it."""
+    """The body's 28 values (and 14 lateral ones with the free pelvis) per stacked control step, then the
+    filtered targets of the action's joints when smoothing is on, then the muscle profile (and the latency)
+    when the controller observes it."""
     lateral = LATERAL_OBSERVATION_DIM if config.pelvis_joint == "free" else 0
     smoothing = action_dim(config) if config.target_smoothing_s > 0 else 0
-    return BODY_OBSERVATION_DIM + lateral + smoothing + (PROFILE_FEATURES if config.profile_observation else 0)
+    profile = PROFILE_FEATURES + int(config.latency_observation) if config.profile_observation else 0
+    return (BODY_OBSERVATION_DIM + lateral) * config.observation_history + smoothing + profile

@@ -18,7 +18,9 @@ import numpy as np
 from annotated_types import Interval
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from engine.human.measures import ActionMeasure, check_action_keys
 from engine.model.compiled import MUSCLE_NAMES, SIDES
+from engine.sim.latency import LATENCY_MAX_MS, LATENCY_MIN_MS, check_latency
 from engine.sim.muscles import MuscleParameters
 
 STRENGTH_MIN, STRENGTH_MAX = 0.0, 2.0
@@ -58,6 +60,27 @@ class MuscleProfile(BaseModel):
         allow_inf_nan=False,
         description=f"deactivation time constant factor, in [{TAU_SCALE_MIN}, {TAU_SCALE_MAX}]",
     )
+    latency_ms: float | None = Field(
+        None,
+        description=f"sensorimotor latency (ms): 0 or in [{LATENCY_MIN_MS:g}, {LATENCY_MAX_MS:g}]; "
+        "None: the model's default (engine.sim.latency)",
+    )
+
+    joint_strength: dict[str, ActionMeasure] | None = Field(
+        None,
+        description="the human model only (engine.human.measured): strength measured per joint action "
+        "(engine.human.norms.ACTIONS, or one with _r / _l) as nm, nm_per_kg or fraction_of_norm",
+    )
+
+    @field_validator("joint_strength")
+    @classmethod
+    def _joint_strength(cls, value: dict[str, ActionMeasure] | None) -> dict[str, ActionMeasure] | None:
+        return None if value is None else check_action_keys(value)
+
+    @field_validator("latency_ms")
+    @classmethod
+    def _latency(cls, value: float | None) -> float | None:
+        return None if value is None else check_latency(value)
 
     @field_validator("side_strength")
     @classmethod
@@ -93,6 +116,8 @@ class MuscleProfile(BaseModel):
         return np.array(out)
 
     def muscles(self) -> MuscleParameters:
+        if self.joint_strength:
+            raise ValueError("joint_strength is strength in N m of the human model: engine.human.subject.human_muscles")
         return MuscleParameters.from_tables().scaled(self.strength_vector(), self.tau_act_scale, self.tau_deact_scale)
 
     def patient_muscles(self) -> MuscleParameters | None:
@@ -104,13 +129,15 @@ class MuscleProfile(BaseModel):
         return bool(
             np.array_equal(self.strength_vector(), other.strength_vector())
             and (self.tau_act_scale, self.tau_deact_scale) == (other.tau_act_scale, other.tau_deact_scale)
+            and (self.joint_strength or None) == (other.joint_strength or None)
         )
 
     def is_healthy(self) -> bool:
         return self.same_muscles(MuscleProfile())
 
     def digest(self) -> str:
-        return hashlib.sha256(json.dumps(self.model_dump(), sort_keys=True).encode()).hexdigest()[:16]
+        # Unset optional fields are left out, so that a profile's digest does not change when one is added.
+        return hashlib.sha256(json.dumps(self.model_dump(exclude_none=True), sort_keys=True).encode()).hexdigest()[:16]
 
 
 def _check_scale(key: str, scale: float) -> None:
@@ -170,6 +197,22 @@ class ProfileDistribution:
     """Probability of slower activation and deactivation."""
     tau_max: Annotated[float, Interval(ge=1.0, le=TAU_SCALE_MAX)] = 2.0
     """Largest time-constant scale."""
+    p_latency: UnitInterval = 0.0
+    """Probability of a latency drawn from U(latency_min_ms, latency_max_ms); else latency_base_ms. 0: the
+    environments keep their config's latency (nothing is drawn)."""
+    latency_min_ms: Annotated[float, Interval(ge=LATENCY_MIN_MS, le=LATENCY_MAX_MS)] = LATENCY_MIN_MS
+    latency_max_ms: Annotated[float, Interval(ge=LATENCY_MIN_MS, le=LATENCY_MAX_MS)] = LATENCY_MAX_MS
+    latency_base_ms: float = 0.0
+    """The latency (ms) of an environment whose latency is not drawn, when p_latency > 0."""
+
+    @property
+    def draws_latency(self) -> bool:
+        return self.p_latency > 0
+
+    def sample_latency(self, rng: np.random.Generator, k: int) -> np.ndarray:
+        """k latencies (ms), drawn only when draws_latency (after `sample`, so its draws stay as they were)."""
+        drawn = rng.random(k) < self.p_latency
+        return np.where(drawn, rng.uniform(self.latency_min_ms, self.latency_max_ms, k), self.latency_base_ms)
 
     def sample(self, rng: np.random.Generator, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """k profiles: strength (k, 18) in the model's muscle order, tau_act_scale and tau_deact_scale (k,)."""
@@ -194,6 +237,10 @@ class ProfileDistribution:
         in [uniform_min, 1] but for one group's further scale in [group_min, 1], the other side that times
         a scale in [side_min, 1], equal time-constant scales in [1, tau_max]. A patient outside it is an
         extrapolation of a controller trained on it."""
+        if profile.latency_ms is not None and profile.latency_ms != self.latency_base_ms:
+            low, high = self.latency_min_ms - tolerance, self.latency_max_ms + tolerance
+            if not (self.draws_latency and low <= profile.latency_ms <= high):
+                return False
         tau = profile.tau_act_scale
         if abs(tau - profile.tau_deact_scale) > tolerance or not 1.0 - tolerance <= tau <= self.tau_max + tolerance:
             return False

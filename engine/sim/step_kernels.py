@@ -127,3 +127,26 @@ def apply_excitations(
             muscle_torque[i, r] = total
         broken += 0 if finite else 1
     return broken
+
+
+@njit(cache=True, nogil=True)
+def delay_push(ids: np.ndarray, ring: np.ndarray, head: np.ndarray, source: np.ndarray, columns: np.ndarray) -> None:
+    """Write source[i, columns] (len(columns),) into rows `ids` of the delay line ring (N, L, len(columns)) at
+    head[i], then advance head[i] (N,) by one, modulo L."""
+    length = ring.shape[1]
+    for i in ids:
+        h = head[i]
+        for c in range(columns.shape[0]):
+            ring[i, h, c] = source[i, columns[c]]
+        head[i] = (h + 1) % length
+
+
+@njit(cache=True, nogil=True)
+def delay_read(ids: np.ndarray, ring: np.ndarray, head: np.ndarray, delay: np.ndarray, out: np.ndarray) -> None:
+    """out[i] (D,) := what rows `ids` of the ring (N, L, D) held delay[i] pushes before the latest (delay 0: the
+    latest), for delays below L."""
+    length = ring.shape[1]
+    for i in ids:
+        slot = (head[i] - 1 - delay[i]) % length
+        for c in range(ring.shape[2]):
+            out[i, c] = ring[i, slot, c]

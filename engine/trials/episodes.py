@@ -14,7 +14,7 @@ from typing import Protocol
 
 import numpy as np
 
-from engine.learn.controller import Controller, LearnedController, load_controller, make_env
+from engine.learn.controller import Controller, LearnedController, load_controller, make_env, with_latency
 from engine.processes import die_with_parent, single_thread_torch
 from engine.sim.balance_env import SUCCESS_REASONS
 from engine.sim.muscles import MuscleParameters
@@ -145,6 +145,7 @@ def run_trials(
     full_history: bool = False,
     on_trials_ended: Callable[[int], None] | None = None,
     stochastic: bool = False,
+    latency_ms: float | None = None,
 ) -> TrialBatch:
     """Run one episode per row of initial_ankle (K, 2) with the controller on one batched environment.
 
@@ -154,7 +155,10 @@ def run_trials(
     on_trials_ended(k) is called whenever k more trials have ended (progress).
     stochastic: a learned controller's actions are drawn from its policy's Gaussian (seeded by `seed`), as in
     training, instead of its mean.
+    latency_ms: the sensorimotor latency of the body (engine.sim.latency) instead of the controller's config's.
     """
+    if latency_ms is not None:
+        controller = with_latency(controller, latency_ms)
     if stochastic:
         if not isinstance(controller, LearnedController):
             raise ValueError(f"controller: {controller.name} has no stochastic policy, only a learned one has")
@@ -261,6 +265,7 @@ class TrialChunk:
     rest_exit: RestExit | None
     full_history: bool
     stochastic: bool = False
+    latency_ms: float | None = None
 
     def run(
         self,
@@ -279,6 +284,7 @@ class TrialChunk:
             self.full_history,
             on_trials_ended,
             self.stochastic,
+            self.latency_ms,
         )
 
 
@@ -291,6 +297,7 @@ def plan_chunks(
     rest_exit: RestExit | None,
     full_history: bool,
     stochastic: bool = False,
+    latency_ms: float | None = None,
 ) -> list[TrialChunk]:
     """The trials cut into `chunks` consecutive chunks of equal size (the last may be shorter); each chunk's
     seed is `seed` plus the index of its first trial.
@@ -302,7 +309,14 @@ def plan_chunks(
     size = max(1, -(-K // max(1, chunks)))
     return [
         TrialChunk(
-            initial_ankle[i : i + size], n_envs, keep_trajectories, seed + i, rest_exit, full_history, stochastic
+            initial_ankle[i : i + size],
+            n_envs,
+            keep_trajectories,
+            seed + i,
+            rest_exit,
+            full_history,
+            stochastic,
+            latency_ms,
         )
         for i in range(0, K, size)
     ]
@@ -487,11 +501,14 @@ class TrialRunner:
         muscles: MuscleParameters | None = None,
         rest_exit_s: float | None = None,
         backend: TrialBackend | None = None,
+        latency_ms: float | None = None,
     ):
         """rest_exit_s: end trials early after this long at rest (RestExit), anchored where this controller
         and profile come to rest from the target posture (one full trial, run on first use); no early exit
-        when None or when that trial fails. backend: where the chunks run; None: `default_backend(workers)`."""
+        when None or when that trial fails. backend: where the chunks run; None: `default_backend(workers)`.
+        latency_ms: the body's sensorimotor latency (engine.sim.latency; a profile's), else the controller's."""
         self.spec, self.workers, self.n_envs = str(spec), workers, n_envs
+        self.latency_ms = latency_ms
         self.muscles, self.rest_exit_s = muscles, rest_exit_s
         self.backend = backend
         self._open: TrialBackend | None = None
@@ -560,7 +577,15 @@ class TrialRunner:
             backend.open(self.spec, self.controller, self.muscles)
         K = len(initial_ankle)
         chunks = plan_chunks(
-            initial_ankle, backend.width, self.n_envs, keep_trajectories, seed, rest_exit, full_history, stochastic
+            initial_ankle,
+            backend.width,
+            self.n_envs,
+            keep_trajectories,
+            seed,
+            rest_exit,
+            full_history,
+            stochastic,
+            self.latency_ms,
         )
         reported = 0
 

@@ -1,0 +1,80 @@
+"""Measured strength (engine.human.measures) turned into per-muscle strength scales of the human reference.
+
+Per side, each measured action sets a target torque (N m; N m/kg times body mass; a fraction times the norm).
+The model's own torque of that action at the norm's posture, with the human reference's muscles, is a sum over
+its agonists; engine.human.calibration.solve_scales finds the agonists' scales that make every measured action
+of the side match its target, starting from one scale per action (target over the reference's torque) and
+moving a biarticular muscle shared by two measured actions only as far as both need. Muscles that serve no
+measured action keep scale 1. Each scale records the measures it came from.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from engine.human.body import Body
+from engine.human.calibration import human_reference_muscles, solve_scales
+from engine.human.measures import ActionMeasure
+from engine.human.norms import ACTIONS, action_norm
+from engine.human.scaling import body_model
+from engine.human.strength import agonist_mask, norm_postures, torque_contributions
+from engine.model.compiled import MUSCLE_NAMES, SIDES
+
+
+@dataclass(frozen=True)
+class MeasuredScales:
+    scales: np.ndarray  # (18,) multipliers of the human reference's peak forces, right side then left
+    targets_nm: dict[str, float]  # action_side -> target torque (N m)
+    sources: dict[str, list[str]]  # muscle_side -> the measures that set its scale
+
+
+def target_torque(measure: ActionMeasure, action: str, body: Body) -> float:
+    """The torque (N m) a measure asks for, for this body."""
+    if measure.nm is not None:
+        return measure.nm
+    if measure.nm_per_kg is not None:
+        return measure.nm_per_kg * body.mass_kg
+    return float(measure.fraction_of_norm) * action_norm(action, body.sex).torque_nm(body)
+
+
+def side_measures(measures: dict[str, ActionMeasure], side: str) -> dict[str, ActionMeasure]:
+    """The measures that hold for one side: an action_side key wins over the action's key."""
+    out = {a: measures[a] for a in ACTIONS if a in measures}
+    out.update({a: measures[f"{a}_{side}"] for a in ACTIONS if f"{a}_{side}" in measures})
+    return out
+
+
+def measured_scales(measures: dict[str, ActionMeasure], body: Body) -> MeasuredScales:
+    """Per-muscle scales (relative to the human reference for `body`) that give each measured action its torque."""
+    reference = human_reference_muscles(body)
+    contributions = torque_contributions(body_model(body), reference, norm_postures(body.sex))  # (2, 6, 9)
+    mask = agonist_mask()
+    n = len(MUSCLE_NAMES)
+    scales = np.ones(len(SIDES) * n)
+    targets, sources = {}, {}
+    for s, side in enumerate(SIDES):
+        given = side_measures(measures, side)
+        if not given:
+            continue
+        rows = [ACTIONS.index(a) for a in given]
+        wanted = np.array([target_torque(m, a, body) for a, m in given.items()])
+        if np.any(wanted <= 0):  # zero strength: its agonists at zero, the other measures as they can be met
+            zero = mask[[r for r, t in zip(rows, wanted, strict=True) if t <= 0]].any(axis=0)
+        else:
+            zero = np.zeros(n, dtype=bool)
+        C = contributions[s][rows] * ~zero
+        keep = [k for k, t in enumerate(wanted) if t > 0 and C[k].sum() > 0]  # met unless its agonists are all 0
+        C = C[keep]
+        side_scales = solve_scales(C, wanted[keep]) if keep else np.ones(n)
+        side_scales[zero] = 0.0
+        scales[s * n : (s + 1) * n] = side_scales
+        for (action, measure), target in zip(given.items(), wanted, strict=True):
+            targets[f"{action}_{side}"] = round(float(target), 3)
+            for j in np.flatnonzero(mask[ACTIONS.index(action)]):
+                sources.setdefault(f"{MUSCLE_NAMES[j]}_{side}", []).append(
+                    f"{action}_{side}: {measure.describe()}"
+                    + ("" if measure.nm is not None else f" = {target:.1f} N m")
+                )
+    return MeasuredScales(scales, targets, sources)

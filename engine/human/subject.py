@@ -1,0 +1,39 @@
+"""A subject's muscles in the human model: the body's calibrated reference times the profile's scales."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from engine.human.body import Body
+from engine.human.calibration import human_reference_muscles
+from engine.human.measured import measured_scales
+from engine.sim.muscles import MuscleParameters
+from engine.sim.profiles import MuscleProfile
+
+
+def human_muscles(body: Body, profile: MuscleProfile | None = None) -> tuple[MuscleParameters, dict]:
+    """The human model's muscles for `body` and `profile` (healthy by default), and where each scale came from:
+    {"relative_scales": {muscle_side: scale}, "from_measures": {muscle_side: [measure, ...]},
+    "targets_nm": {action_side: N m}}. The profile's relative scales (strength, side_strength,
+    muscle_strength) multiply the measured ones; its time-constant scales apply as in the paper model."""
+    profile = profile or MuscleProfile()
+    reference = human_reference_muscles(body)
+    relative = profile.strength_vector()
+    sources: dict = {}
+    targets: dict = {}
+    if profile.joint_strength:
+        measured = measured_scales(profile.joint_strength, body)
+        relative = relative * measured.scales
+        sources, targets = measured.sources, measured.targets_nm
+    muscles = reference.scaled(relative, profile.tau_act_scale, profile.tau_deact_scale)
+    provenance = {
+        "relative_scales": {n: round(float(v), 4) for n, v in zip(reference.names, relative, strict=True)},
+        "from_measures": sources,
+        "targets_nm": targets,
+    }
+    return muscles, provenance
+
+
+def muscle_scales_of(muscles: MuscleParameters, body: Body) -> np.ndarray:
+    """(18,) peak forces of `muscles` over the human reference's for `body`."""
+    return muscles.max_force / human_reference_muscles(body).max_force

@@ -22,9 +22,9 @@ import httpx
 from service_fixtures import ROOT, alive, children_of, migrated_database, new_key, settings_for
 from sqlalchemy import select
 
-from app.bench import _free_port, _wait_healthy
-from app.models import Job, Region
-from app.service_tables import WorkerRecord
+from app.benchmarks.api import _free_port, _wait_healthy
+from app.models.service import WorkerRecord
+from app.models.tables import Job, Region
 
 LOCK_S = 40
 CHAOS_ENV = {

@@ -17,7 +17,7 @@ from service_fixtures import ROOT, alive, children_of, migrated_database, new_ke
 from sqlalchemy import select
 
 from app.main import create_app
-from app.models import Job
+from app.models.tables import Job
 from engine.region.geometry import from_geojson
 from engine.region.margins import RegionMargin, state_margins
 
@@ -246,7 +246,7 @@ def test_train_job_registers_a_controller_that_evaluate_jobs_can_use(service):
 def test_stopping_the_service_stops_its_workers_and_requeues_the_running_job(tmp_path):
     import httpx
 
-    from app.bench import _free_port, _wait_healthy
+    from app.benchmarks.api import _free_port, _wait_healthy
 
     settings = settings_for(tmp_path, port=_free_port())
     db = migrated_database(settings)
@@ -325,7 +325,7 @@ def test_two_clinics_train_the_same_name_and_each_gets_its_own_controller(servic
         assert done[clinic]["result"]["metadata"]["train_config"]["seed"] == (1 if clinic == "A" else 2)
     assert done["A"]["result"]["sha256"] != done["B"]["result"]["sha256"]
     with db.read() as session:
-        from app.models import Controller
+        from app.models.tables import Controller
 
         rows = {c.clinic_id: c for c in session.scalars(select(Controller).where(Controller.name == "shared1"))}
         stored = {session.get(Job, jobs[c]).clinic_id: c for c in jobs}

@@ -8,9 +8,12 @@ write, so that a transaction never fails to upgrade its read lock). Create engin
 
 from __future__ import annotations
 
+import json
+import math
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
@@ -20,10 +23,26 @@ BUSY_TIMEOUT_MS = 30_000
 POOL_SIZE = 16
 
 
+def finite_json(value: Any) -> str:
+    """JSON with NaN and infinities as null, as the API writes them: PostgreSQL's JSON refuses them (a dense
+    region with no trial inside its PBR has a NaN internal success rate)."""
+    return json.dumps(_finite(value))
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    return value
+
+
 def make_engine(url: str) -> Engine:
     parsed = make_url(url)
     if parsed.get_backend_name() != "sqlite":
-        return create_engine(url, pool_pre_ping=True)
+        return create_engine(url, pool_pre_ping=True, json_serializer=finite_json)
     if parsed.database and parsed.database != ":memory:":
         Path(parsed.database).parent.mkdir(parents=True, exist_ok=True)
     # Each request thread holds a connection while it waits on the database's lock (up to BUSY_TIMEOUT_MS):

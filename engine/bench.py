@@ -172,8 +172,8 @@ def rest_exit_agreement(controller: str, trials: int = 200, seed: int = 1) -> di
     """How often the early exit at rest gives another outcome than the full 10-s trial (same states)."""
     from engine.region.run import REST_EXIT_S
     from engine.sim.balance_env import TERMINATION_REASONS
-    from engine.trials.episodes import run_trials_parallel
     from engine.trials.evaluate import sample_initial_states
+    from engine.trials.runner import run_trials_parallel
 
     initial = sample_initial_states(trials, seed)
     start = time.perf_counter()
@@ -321,8 +321,8 @@ def bench_region_executors(
     these figures by `project_cluster`.
     """
     from engine.cluster import RayCluster
-    from engine.trials.episodes import LocalPool
     from engine.trials.evaluate import sample_initial_states
+    from engine.trials.local import LocalPool
 
     initial = sample_initial_states(trials, seed)
     _timed_dense(controller, initial[:50], seed, LocalPool(2))  # warm-up: caches and compiled kernels loaded
@@ -377,7 +377,7 @@ def bench_region_executors(
 
 def _timed_dense(controller: str, initial: np.ndarray, seed: int, backend: TrialBackend) -> tuple[dict, TrialBatch]:
     from engine.region.run import REST_EXIT_S
-    from engine.trials.episodes import TrialRunner
+    from engine.trials.runner import TrialRunner
 
     start = time.perf_counter()
     with TrialRunner(controller, rest_exit_s=REST_EXIT_S, backend=backend) as runner:

@@ -11,7 +11,7 @@ from engine.model.compiled import PelvisJoint, model_path
 BASELINE = "baseline"
 """The no-learning controller's name: it has no directory of its own."""
 CLASSICAL = "lqr"
-"""The classical comparison controller's name (engine.learn.classical): no directory, no learning."""
+"""The classical comparison controller's name (engine.control.classical): no directory, no learning."""
 BUILT_IN_CONTROLLERS = (BASELINE, CLASSICAL)
 """Controllers made by code alone: identified by their name, not by a file."""
 CONTROLLER_FILE = "controller.pt"

@@ -10,8 +10,8 @@ import pytest
 import torch
 from tiny_training import TINY_PPO, tiny_config
 
-from engine.learn.config import PPOConfig
-from engine.learn.ppo import ActorCritic, learning_rate_at, ppo_update
+from engine.control.policy import ActorCritic, PPOConfig
+from engine.learn.ppo import learning_rate_at, ppo_update
 from engine.learn.train import CHECKPOINT_FILE, Trainer, average_into, train
 
 PROJECT = Path(__file__).parents[1]

@@ -5,8 +5,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from engine.learn.classical import LQRController, lqr_gain, pendulum_matrices
-from engine.learn.controller import load_controller
+from engine.control.classical import LQRController, lqr_gain, pendulum_matrices
+from engine.control.controller import load_controller
 from engine.model.constants import GRAVITY
 from engine.sim.balance_env import SUCCESS_REASONS, BatchedBalanceEnv
 from engine.sim.rsi import REFERENCE_ANKLE_RAD

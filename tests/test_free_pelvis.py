@@ -14,8 +14,8 @@ import torch
 from test_world import step_together_and_apart
 
 from engine.cli import parser
-from engine.learn.classical import LQRController
-from engine.learn.controller import BaselineController, load_controller
+from engine.control.classical import LQRController
+from engine.control.controller import BaselineController, load_controller
 from engine.learn.train import Trainer
 from engine.model.compiled import load_model, model_index
 from engine.model.pelvis import pelvis_pitch, set_pelvis_pitch

@@ -4,13 +4,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from engine.human.body import PAPER_BODY, PAPER_HEIGHT_M, PAPER_MASS_KG, Body
-from engine.human.scaling import body_model, body_muscles, scale_world_copies, world_copy_elements
 from engine.model.compiled import load_model, model_path
 from engine.model.constants import MODEL_STATURE_M
 from engine.model.world import load_world, world_views
 from engine.sim.balance_env import BatchedBalanceEnv
 from engine.sim.config import EnvConfig
+from engine.sim.human.body import PAPER_BODY, PAPER_HEIGHT_M, PAPER_MASS_KG, Body
+from engine.sim.human.scaling import body_model, body_muscles, scale_world_copies, world_copy_elements
 from engine.sim.muscles import MuscleParameters, muscle_state
 
 BODIES = [Body(1.40, 35.0, "female"), Body(1.62, 64.0, "female"), Body(2.10, 150.0)]

@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from engine.human.body import PAPER_BODY, Body
-from engine.human.calibration import calibration_scales, human_reference_muscles, norm_torques
-from engine.human.norms import ACTIONS, action_norm
-from engine.human.scaling import body_model
-from engine.human.strength import JOINT_ACTIONS, isometric_torques, torque_contributions
-from engine.human.subject import human_muscles
 from engine.model.compiled import MUSCLE_NAMES, load_model
+from engine.sim.human.body import PAPER_BODY, Body
+from engine.sim.human.calibration import calibration_scales, human_reference_muscles, norm_torques
+from engine.sim.human.norms import ACTIONS, action_norm
+from engine.sim.human.scaling import body_model
+from engine.sim.human.strength import JOINT_ACTIONS, isometric_torques, torque_contributions
+from engine.sim.human.subject import human_muscles
 from engine.sim.muscles import MuscleParameters
 from engine.sim.profiles import MuscleProfile
 

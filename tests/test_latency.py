@@ -12,7 +12,8 @@ from engine.sim.config import EnvConfig, observation_dim
 from engine.sim.latency import REFLEX_FRACTION, delay_steps
 from engine.sim.pd import stable_pd_one
 from engine.sim.profiles import PROFILE_FEATURES, MuscleProfile, ProfileDistribution
-from engine.trials.episodes import InProcess, LocalPool, TrialRunner
+from engine.trials.local import InProcess, LocalPool
+from engine.trials.runner import TrialRunner
 
 PHYSICS_RATE = EnvConfig(control_hz=600.0, episode_seconds=0.5)
 """One physics step per control step: every observation is one physics step's."""
@@ -79,7 +80,7 @@ def test_pd_feedback_as_a_reflex_is_its_share_of_the_latency_ago():
 
 
 def test_environments_of_one_batch_have_their_own_latency_and_zero_is_the_paper_model():
-    from engine.learn.classical import LQRController
+    from engine.control.classical import LQRController
 
     lqr = LQRController()
     paper, mixed = BatchedBalanceEnv(2, seed=0), BatchedBalanceEnv(2, seed=0)
@@ -166,7 +167,7 @@ def test_a_latency_gives_the_same_trials_on_ray(delayed_in_process):
 
 @pytest.mark.parametrize("predictor", [True, False])
 def test_the_classical_controller_recovers_from_a_small_lean_at_150_ms(predictor):
-    from engine.learn.classical import LQRController
+    from engine.control.classical import LQRController
     from engine.trials.episodes import run_trials
 
     controller = LQRController(EnvConfig(latency_ms=150.0, episode_seconds=4.0), predictor=predictor)

@@ -10,8 +10,9 @@ import pytest
 import torch
 from tiny_training import TINY_PPO, tiny_config
 
+from engine.control.policy import ActorCritic, PPOConfig, RunningNorm
 from engine.learn.mcn_training import CoordinationBuffer, mcn_loss, train_mcn
-from engine.learn.ppo import ActorCritic, PPOConfig, RunningNorm, gae_advantages, ppo_losses, ppo_update
+from engine.learn.ppo import gae_advantages, ppo_losses, ppo_update
 from engine.learn.train import Trainer
 from engine.model.constants import upright_omega
 from engine.sim.coordination import MCNConfig, MuscleCoordinationNet, NetworkCoordinator
@@ -210,7 +211,7 @@ def test_evaluate_cli_on_shipped_controller_reports_documented_fields():
 
 
 def test_stochastic_trials_sample_the_training_policy_reproducibly():
-    from engine.learn.controller import load_controller
+    from engine.control.controller import load_controller
     from engine.trials.episodes import run_trials
 
     controller = load_controller(ROOT / "trained" / "method1")
@@ -245,7 +246,7 @@ def test_sway_amplitude_reads_the_last_window_only():
 
 
 def test_saved_controller_round_trips(tiny_run, tmp_path):
-    from engine.learn.controller import load_controller, save_controller
+    from engine.control.controller import load_controller, save_controller
 
     _, trainer = tiny_run
     save_controller(tmp_path, trainer.env_config(), trainer.ppo, trainer.model, trainer.norm, trainer.mcn)
@@ -267,7 +268,7 @@ def test_saved_controller_round_trips(tiny_run, tmp_path):
 
 
 def test_baseline_falls_from_leaning_states():
-    from engine.learn.controller import load_controller
+    from engine.control.controller import load_controller
     from engine.trials.episodes import run_trials
 
     trials = run_trials(load_controller("baseline"), np.array([[0.2, 0.0], [-0.05, 0.0]]), n_envs=2)

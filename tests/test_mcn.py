@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import torch
 
-from engine.learn.controller import load_controller
+from engine.control.controller import load_controller
+from engine.control.policy import PPOConfig, RunningNorm
 from engine.learn.mcn_training import CoordinationBuffer, mcn_loss, tracking_error, train_mcn
-from engine.learn.ppo import PPOConfig, RunningNorm
 from engine.learn.sampler import RolloutRequest, RolloutWorker
 from engine.model.compiled import SIDED_MUSCLE_NAMES, moment_support
 from engine.sim.balance_env import EnvConfig

@@ -9,8 +9,8 @@ import pytest
 import torch
 from tiny_training import TINY_PPO, tiny_config
 
+from engine.control.controller import load_controller, profile_adaptation, save_controller
 from engine.learn.config import TrainConfig
-from engine.learn.controller import load_controller, profile_adaptation, save_controller
 from engine.learn.train import Trainer
 from engine.model.compiled import MUSCLE_NAMES
 from engine.sim.balance_env import BatchedBalanceEnv
@@ -179,17 +179,48 @@ def test_a_conditioned_controller_starts_with_method_1s_targets_on_both_sides():
     assert np.all((strength > 0.6) & (strength < 0.9)) and np.all((tau > 1.05) & (tau < 1.3))
 
 
-def test_only_a_healthy_controller_widens_to_a_conditioned_one():
+def test_a_profile_is_observed_only_by_a_training_over_profiles():
     trainer = Trainer(Path("unused"), TrainConfig(workers=1, envs_per_worker=4), log=lambda *_: None)
     trainer.load_networks(SHIPPED_METHOD1)  # same sizes: loaded as they are
-    bigger = Trainer(
+    observing = Trainer(
         Path("unused"),
         TrainConfig(workers=1, envs_per_worker=4),
-        env_config=EnvConfig(symmetric_action=False),
+        env_config=EnvConfig(symmetric_action=False, profile_observation=True),
         log=lambda *_: None,
     )
-    with pytest.raises(ValueError, match="only a healthy controller can be widened"):
-        bigger.load_networks(SHIPPED_METHOD1)
+    with pytest.raises(ValueError, match="only a training over patient profiles can widen to it"):
+        observing.load_networks(SHIPPED_METHOD1)
+
+
+SHIPPED_ADAPTIVE = Path(__file__).parents[1] / "trained" / "adaptive"
+
+
+def test_a_conditioned_controller_widens_to_stacked_history_and_latency_acting_as_before():
+    """The clinic's conditioned controller, widened to observe three past states and its latency: the body and
+    profile blocks keep their weights wherever they now sit, the new blocks start at zero weight."""
+    env_config = replace(
+        load_controller(SHIPPED_ADAPTIVE).env_config, observation_history=3, latency_observation=True, latency_ms=99.0
+    )
+    profiles = ProfileDistribution(p_latency=1.0)
+    config = TrainConfig(workers=1, envs_per_worker=4, patient_profiles=True)
+    trainer = Trainer(Path("unused"), config, env_config=env_config, profiles=profiles, log=lambda *_: None)
+    trainer.load_networks(SHIPPED_ADAPTIVE)
+    adaptive = load_controller(SHIPPED_ADAPTIVE)
+    env = BatchedBalanceEnv(3, trainer.base_env_config, ExactCoordinator(), seed=0)
+    env.set_profiles(np.arange(3), np.array([[1.0] * 18, [0.5] * 18, [1.0] * 9 + [0.0] * 9]), np.ones(3), np.ones(3))
+    obs = env.reset(initial_ankle=np.array([[0.05, 0.0], [0.12, -0.2], [0.08, 0.3]]))
+    for _ in range(4):  # past states that differ from the newest one
+        obs, *_ = env.step(np.zeros((3, env.action_dim)))
+    body, profile = obs[:, :BODY_OBSERVATION_DIM], obs[:, 3 * BODY_OBSERVATION_DIM : -1]
+    assert obs.shape == (3, 3 * BODY_OBSERVATION_DIM + PROFILE_FEATURES + 1)
+    assert not np.allclose(obs[:, :BODY_OBSERVATION_DIM], obs[:, BODY_OBSERVATION_DIM : 2 * BODY_OBSERVATION_DIM])
+    with torch.no_grad():
+        widened = trainer.model.policy(torch.as_tensor(trainer.norm(obs), dtype=torch.float32)).numpy()
+        before = np.concatenate([body, profile], axis=1)
+        original = adaptive.policy.policy(torch.as_tensor(adaptive.norm(before), dtype=torch.float32)).numpy()
+    np.testing.assert_allclose(widened, original, atol=1e-6)
+    latency_mean = trainer.norm.mean[-1]  # seconds, of U(40, 250) ms: the training distribution's own
+    assert 0.14 < latency_mean < 0.150
 
 
 @pytest.mark.parametrize("init_std", [None, 0.4])

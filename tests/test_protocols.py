@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from engine.learn.controller import load_controller
+from engine.control.controller import load_controller
 from engine.protocols.bisection import largest_passing
 from engine.protocols.platform import PlatformConfig, platform_trials
 from engine.protocols.release import HELD_ANKLE_TORQUE_NM, ReleaseConfig, held_lean_torques, release_trials

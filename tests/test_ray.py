@@ -22,8 +22,8 @@ ray = pytest.importorskip("ray")
 
 from engine.cluster import ClusterError, RayCluster, use_cluster  # noqa: E402
 from engine.region.run import REST_EXIT_S, compute_region, trials_csv  # noqa: E402
-from engine.trials.episodes import TrialRunner  # noqa: E402
 from engine.trials.evaluate import evaluate, sample_initial_states  # noqa: E402
+from engine.trials.runner import TrialRunner  # noqa: E402
 
 SHIPPED = str(ROOT / "trained" / "method1")
 TRIALS = 40  # two chunks of 20: a few seconds each
@@ -128,7 +128,7 @@ def test_a_killed_ray_worker_costs_only_its_chunk(cluster, local_region):
 def test_training_rollouts_on_ray_actors_equal_the_local_workers(cluster):
     import torch
 
-    from engine.learn.ppo import ActorCritic, PPOConfig, RunningNorm
+    from engine.control.policy import ActorCritic, PPOConfig, RunningNorm
     from engine.learn.sampler import RaySamplerPool, RolloutRequest, SamplerPool, rollout_worker_args
     from engine.sim.balance_env import EnvConfig, action_dim, observation_dim
     from engine.sim.coordination import MuscleCoordinationNet

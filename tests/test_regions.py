@@ -9,7 +9,7 @@ import pytest
 from pydantic import ValidationError
 from shapely.geometry import box
 
-from engine.learn.controller import load_controller
+from engine.control.controller import load_controller
 from engine.region.adaptive import AdaptiveConfig
 from engine.region.geometry import alpha_shape, area_by_velocity_sign, iou, zero_velocity_range
 from engine.region.margins import RegionMargin, exact_signed_distance, margins_of_stability, trajectory_summary
@@ -148,8 +148,9 @@ def test_small_adaptive_run(tmp_path):
 
 
 def test_weaker_muscles_do_not_balance_better():
-    from engine.trials.episodes import TrialRunner, run_trials, run_trials_parallel
+    from engine.trials.episodes import run_trials
     from engine.trials.evaluate import sample_initial_states
+    from engine.trials.runner import TrialRunner, run_trials_parallel
 
     initial = sample_initial_states(24, seed=11)
     reports: list[tuple[int, int]] = []
@@ -166,7 +167,7 @@ def test_weaker_muscles_do_not_balance_better():
 
 
 def test_a_missing_controller_fails_before_any_worker_starts(tmp_path):
-    from engine.trials.episodes import TrialRunner
+    from engine.trials.runner import TrialRunner
 
     # A pool whose initializer raises respawns its workers forever: this once hung instead of failing.
     with pytest.raises(FileNotFoundError, match=r"no controller\.pt"), TrialRunner(str(tmp_path / "absent"), workers=2):
@@ -174,7 +175,8 @@ def test_a_missing_controller_fails_before_any_worker_starts(tmp_path):
 
 
 def test_early_exit_at_rest_is_anchored_and_agrees_with_full_trials():
-    from engine.trials.episodes import REST_DISTANCE, TrialRunner
+    from engine.trials.episodes import REST_DISTANCE
+    from engine.trials.runner import TrialRunner
 
     initial = np.array([[REFERENCE_ANKLE_RAD, 0.0], [0.15, -0.3], [0.45, 0.0]])  # at rest, a recoverable push, a fall
     with TrialRunner(SHIPPED, workers=1, rest_exit_s=1.0) as runner:

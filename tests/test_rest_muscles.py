@@ -13,7 +13,7 @@ import pytest
 from scipy.optimize import lsq_linear
 
 from engine.analyses.rest_muscles import muscle_terms_at_rest, static_rest_solution
-from engine.learn.controller import load_controller
+from engine.control.controller import load_controller
 from engine.model.compiled import SIDED_MUSCLE_NAMES, load_model, model_index
 from engine.model.constants import GRAVITY
 from engine.sim.balance_env import BatchedBalanceEnv

@@ -15,7 +15,7 @@ from engine.learn.train import CANDIDATE_DIR, TrainConfig, Trainer
 from engine.learn.validation import ValidationSet, Validator
 from engine.region.run import REST_EXIT_S
 from engine.sim.profiles import MuscleProfile
-from engine.trials.episodes import run_trials_parallel
+from engine.trials.runner import run_trials_parallel
 
 ROOT = Path(__file__).parents[1]
 PARALYSED = MuscleProfile.model_validate_json((ROOT / "trained/conditions/left_paralysed/profile.json").read_text())

@@ -1,6 +1,7 @@
 """The smallest real trainings: a couple of PPO iterations on the real model, for tests of the training loop."""
 
-from engine.learn.config import PPOConfig, TrainConfig
+from engine.control.policy import PPOConfig
+from engine.learn.config import TrainConfig
 
 TINY_PPO = PPOConfig(transitions_per_iteration=64, epochs=2, minibatch_size=32)
 

@@ -101,6 +101,14 @@ class QueuedJob(Strict):
         return self.model_dump(mode="json", exclude=SERVER_PATHS)
 
 
+class SubjectBody(Strict):
+    """A subject's body as recorded when the job was queued (each field may be missing)."""
+
+    height_m: float | None = None
+    mass_kg: float | None = None
+    sex: str | None = None
+
+
 class PinnedSimulation(QueuedJob):
     """The controller and muscle profile a region or evaluate job runs with, fixed when it was queued."""
 
@@ -117,6 +125,11 @@ class PinnedSimulation(QueuedJob):
     profile: MuscleProfile = Field(default_factory=MuscleProfile)
     profile_id: int | None = None
     profile_version: int | None = None
+    subject_body: SubjectBody | None = Field(
+        None,
+        description="the subject's height, mass and sex when the job was queued: a controller of the human model "
+        "runs with them (missing ones: its own body's), one of the paper model ignores them. None: no subject",
+    )
 
 
 # PinnedSimulation first: its `controller` (resolved, never None) overrides the request's optional one.

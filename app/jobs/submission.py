@@ -82,7 +82,7 @@ def _simulation(
     clinic_id: int | None,
 ) -> dict:
     """A region or evaluate job's choices, with the controller (resolved: app.services.controllers.job_controller), its
-    file and hash and the subject's current profile (healthy without a subject) pinned."""
+    file and hash and the subject's current profile (healthy without a subject) and body pinned."""
     controller, how = job_controller(session, choice.controller, clinic_id, for_subject=subject is not None)
     fields = choice.model_dump(exclude=REQUEST_ONLY) | {
         "controller": controller.name,
@@ -99,6 +99,7 @@ def _simulation(
             "profile": profile.data,
             "profile_id": profile.id,
             "profile_version": profile.version,
+            "subject_body": {"height_m": subject.height_m, "mass_kg": subject.mass_kg, "sex": subject.sex},
         }
     return fields
 

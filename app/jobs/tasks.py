@@ -38,6 +38,26 @@ def verify_pinned(params: PinnedSimulation) -> None:
         )
 
 
+def job_body(params: PinnedSimulation) -> tuple[Any, dict]:
+    """The body a region or evaluate job runs (a Body, or None: the controller's own) and what its provenance
+    says of it: a controller of the human model takes the subject's recorded height, mass and sex, the
+    missing ones (and a sex the norms do not have) from its own body; one of the paper model ignores them."""
+    from engine.control.controller import load_controller
+    from engine.sim.config import driven_model
+    from engine.sim.human.subject import subject_body
+
+    config = load_controller(params.controller_path).env_config
+    recorded = params.subject_body.model_dump() if params.subject_body is not None else None
+    if driven_model(config) == "paper":
+        note = "not used: the controller drives the paper model" if recorded else "the paper model's"
+        return None, {"body_source": note, "subject_body": recorded}
+    if recorded is None:
+        return None, {"body_source": "the controller's own (no subject)", "subject_body": None}
+    sex = recorded["sex"] if recorded["sex"] in ("female", "male") else None
+    body, missing = subject_body(recorded["height_m"], recorded["mass_kg"], sex, config.body)
+    return body, {"body_source": "the subject's", "subject_body": recorded, "body_defaults": missing}
+
+
 def run_region(params: RegionJobParams, progress: Progress) -> dict:
     """compute_region; returns the region payload and its trials as CSV text (no figure: the service draws
     its own from the stored region)."""
@@ -45,6 +65,7 @@ def run_region(params: RegionJobParams, progress: Progress) -> dict:
     from app.services import margin_grids
     from engine.region.run import compute_region, trials_csv
 
+    body, body_provenance = job_body(params)
     progress(0.0, f"simulating ({params.strategy})")
     result = compute_region(
         params.controller_path,
@@ -55,11 +76,13 @@ def run_region(params: RegionJobParams, progress: Progress) -> dict:
         workers=params.sim_workers,
         adaptive=params.adaptive_config(),
         progress=lambda fraction, message: progress(0.95 * fraction, message),
+        body=body,
     )
     progress(0.96, "writing trials")
     csv_text = trials_csv(result["trials"])
     progress(0.97, "building the margin grid")
     region = result["json"]
+    region["provenance"] |= body_provenance
     grid = margin_grids.build(region["polygons"]["br"], region["figures"]["omega_per_s"])
     return {"region": region, "trials_csv": csv_text, "margin_grid": margin_grids.encode(grid)}
 
@@ -68,14 +91,22 @@ def run_evaluate(params: EvaluateJobParams, progress: Progress) -> dict:
     verify_pinned(params)
     from engine.trials.evaluate import evaluate
 
+    body, body_provenance = job_body(params)
     progress(0.0, f"evaluating {params.trials} trials")
-    muscles = params.profile.patient_muscles()
 
     def trials_ended(done: int, total: int) -> None:
         progress(0.99 * done / total, f"{done}/{total} trials")
 
-    evaluation = evaluate(params.controller_path, params.trials, params.seed, params.sim_workers, muscles, trials_ended)
-    return {"evaluation": evaluation}
+    evaluation = evaluate(
+        params.controller_path,
+        params.trials,
+        params.seed,
+        params.sim_workers,
+        progress=trials_ended,
+        profile=params.profile,
+        body=body,
+    )
+    return {"evaluation": evaluation | body_provenance}
 
 
 def run_train(params: TrainJobParams, progress: Progress) -> dict:

@@ -104,7 +104,7 @@ def reserve_name(session: Session, clinic_id: int, name: str, path: Path, field:
 
 def upsert_controller(session: Session, directory: Path, shipped: bool) -> Controller:
     """Register (or refresh the hash and metadata of) the shipped controller in `directory`."""
-    from engine.learn.controller import read_metadata  # torch: only registration needs it, not the API
+    from engine.control.controller import read_metadata  # torch: only registration needs it, not the API
 
     name = directory.name
     sha = controller_hash(directory)
@@ -119,7 +119,7 @@ def upsert_controller(session: Session, directory: Path, shipped: bool) -> Contr
 
 def register_trained(session: Session, job_id: int, clinic_id: int | None, name: str, directory: Path) -> Controller:
     """The controller a train job wrote into `directory`, under the name it reserved: ready to use."""
-    from engine.learn.controller import read_metadata
+    from engine.control.controller import read_metadata
 
     row = session.scalar(select(Controller).where(Controller.job_id == job_id))
     if row is None:  # its reservation was released (the job was re-run after it had ended)

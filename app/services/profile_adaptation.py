@@ -1,5 +1,5 @@
 """How a region's controller relates to the patient's muscles, in plain words for clinicians: the engine's
-`profile_adaptation` (one of engine.learn.controller.PROFILE_ADAPTATIONS) from the region's provenance."""
+`profile_adaptation` (one of engine.control.controller.PROFILE_ADAPTATIONS) from the region's provenance."""
 
 from __future__ import annotations
 

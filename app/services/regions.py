@@ -67,12 +67,14 @@ def reference_of_controller(session: Session, controller_id: int) -> Region | No
 
 
 def sampling(region: Region) -> dict:
-    """What a fair reference must share with a region: controller, strategy, trial count and seed."""
+    """What a fair reference must share with a region: controller, strategy, trial count and seed, and the
+    human model's body (None for the paper model's regions and those stored before bodies were recorded)."""
     return {
         "controller": region.controller.name,
         "strategy": region.strategy,
         "trials": region.figures.get("trials"),
         "seed": region.provenance.get("seed"),
+        "body": region.provenance.get("body"),
     }
 
 
@@ -82,7 +84,10 @@ def matched_reference_key(region: Region) -> str:
     s = sampling(region)
     owner = region.controller.clinic_id
     name = s["controller"] if owner is None else f"clinic{owner}-{s['controller']}"
-    return f"matched-reference-{name}-{s['strategy']}-{s['trials']}-{s['seed']}"
+    key = f"matched-reference-{name}-{s['strategy']}-{s['trials']}-{s['seed']}"
+    if (body := s["body"]) is not None:  # the human model's reference is for the same body
+        key += f"-{body['height_m']}m-{body['mass_kg']}kg-{body['sex']}"
+    return key
 
 
 def matched_reference(session: Session, region: Region) -> Region | None:

@@ -18,13 +18,14 @@ import numpy as np
 
 from engine.model.compiled import MUSCLE_NAMES, SIDES
 from engine.sim.rsi import InitialStateDistribution
-from engine.trials.episodes import TrialBatch, TrialRunner, settle_time
+from engine.trials.episodes import TrialBatch, settle_time
 from engine.trials.evaluate import (
     method2_test_distribution,
     rest_activation,
     sample_initial_states,
     summarise,
 )
+from engine.trials.runner import TrialRunner
 
 PAPER_TABLE_2 = {  # mean, SD; degrees and metres
     "pelvis_tilt_deg": {

@@ -20,7 +20,7 @@ from dataclasses import replace
 import mujoco
 import numpy as np
 
-from engine.learn.controller import load_controller
+from engine.control.controller import load_controller
 from engine.model.compiled import (
     SIDED_JOINT_NAMES,
     SIDED_MUSCLE_NAMES,

@@ -10,8 +10,8 @@ differs. Per control step (30 Hz):
 
 tau_hold are the torques that hold the target posture still (engine.sim.statics): with kp below the
 gravitational stiffness, PD towards the posture itself falls. K is the discrete-time LQR gain of the body
-as one inverted pendulum of the model's mass and COM height h on both ankles, each driven by stable PD
-(stiffness kp, damping kv) towards a target held over the control step:
+as one inverted pendulum of the model's mass and COM height h on both ankles (the human model's: scaled to its
+body), each driven by stable PD (stiffness kp, damping kv) towards a target held over the control step:
 
     m h^2 theta_ddot = m g h theta + 2 kp (u - theta) - 2 kv theta_dot,
 
@@ -31,6 +31,7 @@ from engine.model.constants import GRAVITY
 from engine.provenance import CLASSICAL
 from engine.sim.config import EnvConfig
 from engine.sim.coordination import Coordinator, ExactCoordinator
+from engine.sim.human.scaling import body_model
 from engine.sim.latency import delay_steps
 from engine.sim.statics import standing_qpos, static_holding
 
@@ -94,7 +95,7 @@ class LQRController:
                 "the classical controller's pendulum and statics are the planar model's: pelvis_joint must be "
                 f"'planar', got {self.env_config.pelvis_joint!r}"
             )
-        m = load_model("planar")
+        m = load_model("planar") if self.env_config.body is None else body_model(self.env_config.body)
         ix = model_index(m)
         qpos = standing_qpos(m, *self.env_config.target_posture)
         hold = static_holding(m, qpos)["tau"][:3]  # right side; the pose is symmetric

@@ -16,11 +16,11 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
-from engine.human.body import body_from_dict
-from engine.learn.ppo import ActorCritic, PPOConfig, RunningNorm
+from engine.control.policy import ActorCritic, PPOConfig, RunningNorm
 from engine.model.compiled import moment_support
 from engine.provenance import BASELINE, BUILT_IN_CONTROLLERS, CLASSICAL, CONTROLLER_FILE
 from engine.sim.balance_env import BatchedBalanceEnv, EnvConfig
+from engine.sim.config import model_record
 from engine.sim.coordination import (
     Coordinator,
     ExactCoordinator,
@@ -28,6 +28,7 @@ from engine.sim.coordination import (
     MuscleCoordinationNet,
     NetworkCoordinator,
 )
+from engine.sim.human.body import Body, body_from_dict
 from engine.sim.profiles import MuscleProfile, ProfileDistribution
 from engine.sim.rewards import RewardConfig
 from engine.sim.rsi import InitialStateDistribution
@@ -144,6 +145,7 @@ def save_controller(
             "mcn_config": mcn.config.to_dict(),
             "obs_dim": policy.policy[0].in_features,
             "act_dim": policy.log_std.shape[0],
+            "model": model_record(env_config),
         },
         tmp,
     )
@@ -152,11 +154,11 @@ def save_controller(
 
 
 def load_controller(spec: str | Path) -> Controller:
-    """`baseline`, `lqr` (engine.learn.classical), or a directory holding controller.pt (e.g. trained/method1)."""
+    """`baseline`, `lqr` (engine.control.classical), or a directory holding controller.pt (e.g. trained/method1)."""
     if str(spec) == BASELINE:
         return BaselineController(EnvConfig())
     if str(spec) == CLASSICAL:
-        from engine.learn.classical import LQRController  # its set-up solves the model's statics
+        from engine.control.classical import LQRController  # its set-up solves the model's statics
 
         return LQRController()
     directory = Path(spec)
@@ -166,6 +168,11 @@ def load_controller(spec: str | Path) -> Controller:
             f"controller: no {CONTROLLER_FILE} in {directory} (or use '{BASELINE}' or '{CLASSICAL}')"
         )
     saved = torch.load(path, weights_only=True)
+    if saved.get("classical") == CLASSICAL:
+        from engine.control.classical import LQRConfig, LQRController
+
+        lqr = dataclass_from_dict(LQRConfig, saved["lqr"])
+        return LQRController(env_config_from_dict(saved["env_config"]), lqr, name=directory.name)
     ppo_config = dataclass_from_dict(PPOConfig, saved["ppo_config"])
     policy = ActorCritic(saved["obs_dim"], saved["act_dim"], ppo_config.hidden)
     policy.load_state_dict(saved["policy"])
@@ -180,6 +187,27 @@ def load_controller(spec: str | Path) -> Controller:
         norm=RunningNorm.from_state_dict(saved["norm"]),
         mcn=mcn,
     )
+
+
+def save_classical_controller(directory: Path, controller: Any) -> Path:
+    """The classical controller (engine.control.classical.LQRController) as a controller directory: its
+    env_config (body, latency, start: the model it drives) and LQR weights in controller.pt, and
+    metadata.json with the model it drives; load_controller(directory) rebuilds it. So a deployment can ship
+    the LQR on the human model, and the service finds it as it finds trained/<name>/controller.pt."""
+    directory.mkdir(parents=True, exist_ok=True)
+    path = directory / CONTROLLER_FILE
+    saved = {
+        "classical": CLASSICAL,
+        "env_config": asdict(controller.env_config),
+        "lqr": asdict(controller.lqr),
+        "model": model_record(controller.env_config),
+    }
+    tmp = path.with_suffix(".tmp")
+    torch.save(saved, tmp)
+    tmp.replace(path)
+    metadata = {"name": directory.name, "classical": CLASSICAL, "env_config": saved["env_config"], **saved["model"]}
+    (directory / "metadata.json").write_text(json.dumps(metadata, indent=2))
+    return path
 
 
 def load_mcn(saved: dict, config: MCNConfig | None = None) -> MuscleCoordinationNet:
@@ -218,6 +246,8 @@ def profile_adaptation(spec: str | Path, profile: MuscleProfile) -> str:
     if str(spec) in BUILT_IN_CONTROLLERS:
         return "not learned"
     metadata = read_metadata(spec)
+    if metadata.get("classical"):  # a classical controller saved as a directory (save_classical_controller)
+        return "not learned"
     if distribution := metadata.get("profile_distribution"):
         return "within its training range" if ProfileDistribution(**distribution).covers(profile) else "extrapolation"
     trained_on = MuscleProfile(**metadata["profile"]) if metadata.get("profile") else MuscleProfile()
@@ -230,6 +260,24 @@ def with_latency(controller: Controller, latency_ms: float) -> Controller:
     if controller.env_config.latency_ms == latency_ms:
         return controller
     return replace(controller, env_config=replace(controller.env_config, latency_ms=float(latency_ms)))  # type: ignore[type-var]
+
+
+def with_body(controller: Controller, body: Body) -> Controller:
+    """The controller driving the human model scaled to this body: its env_config's body replaced (a classical
+    controller rebuilds its statics and gains for it)."""
+    if controller.env_config.body == body:
+        return controller
+    return replace(controller, env_config=replace(controller.env_config, body=body))  # type: ignore[type-var]
+
+
+def with_subject(controller: Controller, body: Body | None = None, latency_ms: float | None = None) -> Controller:
+    """The controller for one run: with this body (None: its own, the paper model when it has none) and
+    sensorimotor latency (None: its own)."""
+    if body is not None:
+        controller = with_body(controller, body)
+    if latency_ms is not None:
+        controller = with_latency(controller, latency_ms)
+    return controller
 
 
 def make_env(controller: Controller, n_envs: int, seed: int | None = None, muscles=None) -> BatchedBalanceEnv:

@@ -18,8 +18,8 @@ import numpy as np
 import torch
 
 from engine.cluster import ClusterError, RayCluster, current_cluster
-from engine.learn.controller import action_to_targets
-from engine.learn.ppo import ActorCritic, PPOConfig, RunningNorm
+from engine.control.controller import action_to_targets
+from engine.control.policy import ActorCritic, PPOConfig, RunningNorm
 from engine.model.compiled import moment_support
 from engine.processes import die_with_parent, single_thread_torch
 from engine.sim.balance_env import TERMINATION_REASONS, BatchedBalanceEnv, EnvConfig

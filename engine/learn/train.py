@@ -22,18 +22,20 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from engine.control.controller import dataclass_from_dict, env_config_from_dict, load_mcn, save_controller
+from engine.control.policy import ActorCritic, PPOConfig, RunningNorm
 from engine.learn.config import TrainConfig
-from engine.learn.controller import dataclass_from_dict, env_config_from_dict, load_mcn, save_controller
 from engine.learn.mcn_training import CoordinationBuffer, tracking_error, train_mcn
-from engine.learn.ppo import ActorCritic, PPOConfig, RunningNorm, gae_advantages, learning_rate_at, ppo_update
+from engine.learn.ppo import gae_advantages, learning_rate_at, ppo_update
 from engine.learn.sampler import SUCCESS, RolloutRequest, Sampler, rollout_worker_args, start_sampler
 from engine.learn.validation import ValidationSet, Validator
-from engine.learn.widen import widen_actor_critic, widen_norm
+from engine.learn.widen import layout_columns, widen_actor_critic, widen_norm_columns
 from engine.model.constants import physics_hz
 from engine.provenance import CONTROLLER_FILE, git_commit
 from engine.sim.balance_env import TERMINATION_REASONS, EnvConfig, action_dim, observation_dim
+from engine.sim.config import model_record, observation_layout
 from engine.sim.coordination import MCNConfig, MuscleCoordinationNet
-from engine.sim.profiles import PROFILE_FEATURES, MuscleProfile, ProfileDistribution, profile_features
+from engine.sim.profiles import MuscleProfile, ProfileDistribution, profile_features
 
 CHECKPOINT_FILE = "checkpoint.pt"
 CURVE_FILE = "curve.csv"
@@ -207,19 +209,32 @@ class Trainer:
         self.mcn_optimiser = torch.optim.Adam(self.mcn.parameters(), lr=self.config.mcn_learning_rate)
 
     def _widened(self, saved: dict) -> tuple[dict, dict]:
-        """A healthy controller's networks widened to this conditioned one's (engine.learn.widen): the
-        profile columns normalised by the training distribution's own statistics."""
-        distribution = self.profiles
-        extra = self.obs_dim - saved["obs_dim"]
-        if distribution is None or extra != PROFILE_FEATURES:
-            raise ValueError(
-                f"--init-from: its networks observe {saved['obs_dim']} values and act on {saved['act_dim']} "
-                f"targets, this task {self.obs_dim} and {self.model.log_std.shape[0]}: only a healthy controller "
-                "can be widened, to one trained over patient profiles"
-            )
-        features = profile_features(*distribution.sample(np.random.default_rng(self.config.seed), 20_000))
-        policy = widen_actor_critic(saved["policy"], len(self.ppo.hidden), self.obs_dim, self.model.log_std.shape[0])
-        norm = widen_norm(saved["norm"], features.mean(axis=0), features.var(axis=0) + 1e-6)
+        """A saved controller's networks widened to this task's observation and action (engine.learn.widen):
+        each observation block it has keeps its weights, new blocks start at zero weight, so the widened
+        policy acts as the saved one did. New blocks are normalised by the training distribution's own
+        statistics (profile, latency), a stacked past body state by the newest one's."""
+        old = observation_layout(env_config_from_dict(saved["env_config"]))
+        new = observation_layout(self.env_config())
+        weights, statistics = layout_columns(old, new)
+        mean, var = np.zeros(self.obs_dim), np.ones(self.obs_dim)
+        names = [name for name, size in new for _ in range(size)]
+        needs = {name for name, column in zip(names, statistics, strict=True) if column < 0}
+        if needs & {"profile", "latency"}:
+            if self.profiles is None:
+                raise ValueError(
+                    f"--init-from: its networks observe {saved['obs_dim']} values, this task's {self.obs_dim} "
+                    "include the patient's profile: only a training over patient profiles can widen to it"
+                )
+            rng = np.random.default_rng(self.config.seed)
+            features = {"profile": profile_features(*self.profiles.sample(rng, 20_000))}
+            features["latency"] = self.profiles.sample_latency(rng, 20_000)[:, None] / 1000.0
+            for name in needs & set(features):
+                columns = [k for k, n in enumerate(names) if n == name]
+                mean[columns], var[columns] = features[name].mean(axis=0), features[name].var(axis=0) + 1e-6
+        policy = widen_actor_critic(
+            saved["policy"], len(self.ppo.hidden), self.obs_dim, self.model.log_std.shape[0], weights
+        )
+        norm = widen_norm_columns(saved["norm"], statistics, mean, var)
         self.log(
             f"widened {saved['obs_dim']} -> {self.obs_dim} observations, {saved['act_dim']} -> "
             f"{self.model.log_std.shape[0]} targets: the same targets as the controller it starts from"
@@ -516,6 +531,7 @@ class Trainer:
             "train_config": asdict(self.config),
             "ppo_config": asdict(self.ppo),
             "env_config": asdict(self.env_config()),
+            **model_record(self.env_config()),  # the model it drives: paper or human, its body, latency, start
             "mcn": self.mcn_report,
             "profile_distribution": asdict(self.profiles) if self.profiles else None,
             "profile": self.profile.model_dump() if self.profile else None,

@@ -15,10 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
+from engine.control.controller import load_controller
 from engine.region.run import REST_EXIT_S
+from engine.sim.human.subject import human_muscles
 from engine.sim.profiles import MuscleProfile
-from engine.trials.episodes import TrialRunner, WarmPool
 from engine.trials.evaluate import sample_initial_states
+from engine.trials.local import WarmPool
+from engine.trials.runner import TrialRunner
 
 
 @dataclass(frozen=True)
@@ -46,9 +49,16 @@ class Validator:
     def success(self, controller: Path) -> dict[str, float]:
         """Success fraction on each profile, by label; their mean under "mean", their minimum under "worst"."""
         result = {}
+        body = load_controller(controller).env_config.body
         for label, profile in self.validation.profiles:
-            muscles = profile.patient_muscles()
-            with TrialRunner(str(controller), muscles=muscles, rest_exit_s=REST_EXIT_S, backend=self.pool) as runner:
+            muscles = profile.patient_muscles() if body is None else human_muscles(body, profile)[0]
+            with TrialRunner(
+                str(controller),
+                muscles=muscles,
+                rest_exit_s=REST_EXIT_S,
+                backend=self.pool,
+                latency_ms=profile.latency_ms,
+            ) as runner:
                 batch = runner.run(self._initial, seed=self.validation.seed)
             result[label] = float(np.mean(batch.success))
         each = list(result.values())

@@ -13,10 +13,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engine.learn.controller import Controller
+from engine.control.controller import Controller
 from engine.protocols.bisection import Threshold, largest_passing
-from engine.protocols.muscle_state import holding_activations, quiet_stance_torques
 from engine.protocols.trials import RECOVERED, hold_muscles, protocol_controller, protocol_env, run_to_end
+from engine.sim.human.body import Body
+from engine.sim.muscle_state import holding_activations, quiet_stance_torques
 from engine.sim.muscles import MuscleParameters
 from engine.sim.support import DEFAULT_DURATION_S
 
@@ -44,12 +45,13 @@ def platform_trials(
     config: PlatformConfig = PlatformConfig(),
     muscles: MuscleParameters | None = None,
     latency_ms: float | None = None,
+    body: Body | None = None,
     record_feet: bool = False,
 ) -> dict[str, np.ndarray]:
     """One trial per platform displacement (k,) m (+ forward): recovered (k,); with record_feet, the largest
     foot displacement on the platform (k,) m over each trial's control steps."""
     x = np.asarray(displacements_m, dtype=float)
-    c = protocol_controller(controller, config.seconds, latency_ms, platform=True)
+    c = protocol_controller(controller, config.seconds, latency_ms, body, platform=True)
     env = protocol_env(c, x.size, muscles)
     ids = np.arange(x.size)
     env.support.set(ids, x, np.full(x.size, config.duration_s), np.zeros(x.size))
@@ -72,12 +74,13 @@ def max_platform_displacement(
     config: PlatformConfig = PlatformConfig(),
     muscles: MuscleParameters | None = None,
     latency_ms: float | None = None,
+    body: Body | None = None,
 ) -> PlatformResult:
     """The largest translation (cm) of the platform in `direction` recovered without a step, by bisection."""
     sign = {"forward": 1.0, "backward": -1.0}[direction]
 
     def passes(cm: np.ndarray) -> np.ndarray:
-        return platform_trials(controller, sign * cm / 100.0, config, muscles, latency_ms)["recovered"]
+        return platform_trials(controller, sign * cm / 100.0, config, muscles, latency_ms, body)["recovered"]
 
     threshold = largest_passing(passes, 0.0, config.max_displacement_cm, config.tolerance_cm, config.points)
     return PlatformResult(direction, threshold, threshold.passed)

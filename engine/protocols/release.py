@@ -4,7 +4,7 @@ The body leans straight about the ankles, at rest, held by a horizontal tether a
 told to relax, and their ankles still carried about 31 N m before release. Statics of the held lean: gravity
 is held by the tether force, the ankle torque (HELD_ANKLE_TORQUE_NM, or all of gravity's ankle torque when
 that is less) and the ground, with the hips and knees holding the straight body against both; the muscles
-start at the activations that give those joint torques (engine.protocols.muscle_state). At t = 0 the tether
+start at the activations that give those joint torques (engine.sim.muscle_state). At t = 0 the tether
 lets go without warning: no tether in the simulation, the body starts from the held state.
 
 The largest lean recovered without a step (no foot lift or slide, no fall) over a fixed trial length is
@@ -18,11 +18,12 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from engine.learn.controller import Controller
+from engine.control.controller import Controller
 from engine.protocols.bisection import Threshold, largest_passing
-from engine.protocols.muscle_state import holding_activations
 from engine.protocols.trials import hold_muscles, protocol_controller, protocol_env, run_to_end
 from engine.sim.balance_env import BatchedBalanceEnv
+from engine.sim.human.body import Body
+from engine.sim.muscle_state import holding_activations
 from engine.sim.muscles import MuscleParameters
 from engine.sim.statics import contact_geoms
 
@@ -105,10 +106,11 @@ def release_trials(
     config: ReleaseConfig = ReleaseConfig(),
     muscles: MuscleParameters | None = None,
     latency_ms: float | None = None,
+    body: Body | None = None,
 ) -> dict[str, np.ndarray]:
     """Release from each lean (k,) deg (+ forward): recovered (k,), com_x (k,) m, tether_n (k,) N."""
     leans = np.radians(np.asarray(leans_deg, dtype=float))
-    c = protocol_controller(controller, config.seconds, latency_ms)
+    c = protocol_controller(controller, config.seconds, latency_ms, body)
     env = protocol_env(c, leans.size, muscles)
     env.reset(initial_ankle=np.zeros((leans.size, 2)))
     offset = lean_angles(env)  # the straight body turns about the ankles as one: lean = ankle angle + offset
@@ -126,17 +128,18 @@ def max_release_lean(
     config: ReleaseConfig = ReleaseConfig(),
     muscles: MuscleParameters | None = None,
     latency_ms: float | None = None,
+    body: Body | None = None,
 ) -> ReleaseResult:
     """The largest lean (deg) in `direction` (forward or backward) recovered after release, by bisection."""
     sign = {"forward": 1.0, "backward": -1.0}[direction]
 
     def passes(magnitudes: np.ndarray) -> np.ndarray:
-        return release_trials(controller, sign * magnitudes, config, muscles, latency_ms)["recovered"]
+        return release_trials(controller, sign * magnitudes, config, muscles, latency_ms, body)["recovered"]
 
     threshold = largest_passing(passes, 0.0, config.max_lean_deg, config.tolerance_deg, config.points)
     if threshold.passed is None:
         return ReleaseResult(direction, threshold, None, None, None)
-    at = release_trials(controller, np.array([sign * threshold.passed]), config, muscles, latency_ms)
+    at = release_trials(controller, np.array([sign * threshold.passed]), config, muscles, latency_ms, body)
     return ReleaseResult(direction, threshold, threshold.passed, float(at["com_x"][0]), float(at["tether_n"][0]))
 
 

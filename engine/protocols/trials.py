@@ -6,17 +6,21 @@ from dataclasses import replace
 
 import numpy as np
 
-from engine.learn.controller import Controller, with_latency
+from engine.control.controller import Controller, with_subject
 from engine.sim.balance_env import TERMINATION_REASONS, BatchedBalanceEnv
+from engine.sim.human.body import Body
 from engine.sim.muscles import MuscleParameters
 
 RECOVERED = TERMINATION_REASONS.index("time_limit")
 
 
-def protocol_controller(controller: Controller, seconds: float, latency_ms: float | None, **config) -> Controller:
-    """The controller on a task of `seconds` per trial (and the body's latency, and other EnvConfig fields)."""
-    if latency_ms is not None:
-        controller = with_latency(controller, latency_ms)
+def protocol_controller(
+    controller: Controller, seconds: float, latency_ms: float | None, body: Body | None = None, **config
+) -> Controller:
+    """The controller on a task of `seconds` per trial (and the subject's latency and body, None: the
+    controller's own, and other EnvConfig fields). `muscles` given to a protocol must be that body's
+    (engine.sim.human.subject.subject_muscles)."""
+    controller = with_subject(controller, body, latency_ms)
     env_config = replace(controller.env_config, episode_seconds=seconds, **config)
     return replace(controller, env_config=env_config)  # type: ignore[type-var]
 

@@ -9,7 +9,7 @@ angle order: this assumes it is star-shaped about the upright state.
 
 Initial COM states are reached through Algorithm 1: COM x is a monotonic function of the ankle angle and
 COM velocity is linear in the ankle velocity, so a state (x, v) maps to one (angle, velocity) pair,
-looked up from a table built once per model (the controller's pelvis variant).
+looked up from a table built once per model (the controller's pelvis variant, and its body in the human model).
 """
 
 from __future__ import annotations
@@ -23,7 +23,9 @@ from shapely.geometry import Polygon
 from engine.model.compiled import PelvisJoint
 from engine.region.config import AdaptiveConfig
 from engine.sim.balance_env import BatchedBalanceEnv, EnvConfig
-from engine.trials.episodes import TrialBatch, TrialRunner
+from engine.sim.human.body import Body
+from engine.trials.episodes import TrialBatch
+from engine.trials.runner import TrialRunner
 
 
 @dataclass(frozen=True)
@@ -35,9 +37,18 @@ class StateMap:
     velocity_gain: np.ndarray  # (K,) COM velocity (m/s) per unit ankle velocity (rad/s)
 
     @classmethod
-    def build(cls, lo: float = -0.35, hi: float = 0.55, n: int = 91, pelvis_joint: PelvisJoint = "planar") -> StateMap:
+    def build(
+        cls,
+        lo: float = -0.35,
+        hi: float = 0.55,
+        n: int = 91,
+        pelvis_joint: PelvisJoint = "planar",
+        body: Body | None = None,
+    ) -> StateMap:
+        """The table over n ankle angles in [lo, hi] rad, of the paper model (body None) or the human model
+        scaled to `body`."""
         angle = np.linspace(lo, hi, n)
-        env = BatchedBalanceEnv(n, EnvConfig(pelvis_joint=pelvis_joint))
+        env = BatchedBalanceEnv(n, EnvConfig(pelvis_joint=pelvis_joint, body=body))
         env.reset(initial_ankle=np.column_stack([angle, np.ones(n)]))
         com = env.com_state()
         if np.any(np.diff(com[:, 0]) <= 0):
@@ -79,7 +90,8 @@ def adaptive_region(
 ) -> AdaptiveResult:
     """progress(fraction, message) after each finished batch (one bisection round of all rays)."""
     c = config or AdaptiveConfig()
-    smap = state_map or StateMap.build(pelvis_joint=runner.controller.env_config.pelvis_joint)
+    config = runner.controller.env_config
+    smap = state_map or StateMap.build(pelvis_joint=config.pelvis_joint, body=config.body)
     first = runner.run(np.array([[c.centre_angle, 0.0]]))
     batches: list[TrialBatch] = [first]
     # Rounds: the centre's trial, then `rounds` batches for the rays and as many again for any extra rays.

@@ -16,16 +16,22 @@ from pathlib import Path
 
 import numpy as np
 
-from engine.learn.controller import profile_adaptation
+from engine.control.controller import profile_adaptation
 from engine.model.constants import upright_omega
 from engine.provenance import controller_hash, git_commit, model_hash
 from engine.region.adaptive import AdaptiveConfig, adaptive_region
-from engine.region.dense import regions_from_trials
-from engine.region.geometry import alpha_shape, iou, to_geojson
+from engine.region.dense import lip_limits, regions_from_trials
+from engine.region.geometry import alpha_shape, iou, to_geojson, zero_velocity_range
+from engine.region.margins import TOE_M
+from engine.region.normalised import body_units, normalised_figures
 from engine.sim.balance_env import TERMINATION_REASONS
+from engine.sim.config import model_record
+from engine.sim.human.body import Body
+from engine.sim.human.subject import subject_muscles
 from engine.sim.profiles import MuscleProfile
-from engine.trials.episodes import TrialBatch, TrialRunner
+from engine.trials.episodes import TrialBatch
 from engine.trials.evaluate import sample_initial_states
+from engine.trials.runner import TrialRunner
 
 REST_EXIT_S = 2.0  # trials at rest this long end early as successes (see engine.trials.episodes.run_trials)
 
@@ -41,15 +47,25 @@ def compute_region(
     rest_exit_s: float | None = REST_EXIT_S,
     progress: Callable[[float, str], None] | None = None,
     envs_per_worker: int = 64,
+    body: Body | None = None,
 ) -> dict:
-    """Run the trials and build the regions; returns {"json": the region.json payload, "trials": TrialBatch}."""
+    """Run the trials and build the regions; returns {"json": the region.json payload, "trials": TrialBatch}.
+
+    The model is the controller's (its env_config: the paper model, or the human model with its body, latency
+    and start); `body` (a subject's) and the profile's latency_ms override the controller's for this run, and
+    the profile's muscles are that model's (engine.sim.human.subject.subject_muscles)."""
     profile = profile or MuscleProfile()
-    omega = upright_omega()
-    muscles = profile.patient_muscles()
     start = time.perf_counter()
     report = progress or (lambda fraction, message: None)
-    with TrialRunner(controller, workers, envs_per_worker, muscles, rest_exit_s) as runner:
-        pelvis_joint = runner.controller.env_config.pelvis_joint
+    runner = TrialRunner(
+        controller, workers, envs_per_worker, None, rest_exit_s, latency_ms=profile.latency_ms, body=body
+    )
+    env_config = runner.controller.env_config
+    runner.muscles = subject_muscles(env_config, profile)
+    omega = upright_omega() if env_config.body is None else upright_omega() / np.sqrt(env_config.body.length_scale)
+    units = body_units(env_config.body)
+    with runner:
+        pelvis_joint = env_config.pelvis_joint
         rest_exit = runner.rest_exit
         if strategy == "dense":
             initial = sample_initial_states(trials, seed)
@@ -61,6 +77,9 @@ def compute_region(
             )
             regions = regions_from_trials(batch, omega, seed)
             figures = regions.figures
+            if env_config.body is not None:  # the body's own foot
+                figures["lip"] = lip_limits(omega, TOE_M * env_config.body.length_scale, units.heel_m)
+            figures["normalised"] = normalised_figures({"pbr": regions.pbr, "br": regions.br}, units)
             polygons = {
                 "pbr": to_geojson(regions.pbr),
                 "br": to_geojson(regions.br),
@@ -81,6 +100,8 @@ def compute_region(
                 "centre_com": result.centre.tolist(),
                 "omega_per_s": omega,
                 "pbr_from_adaptive_trials_area": float(alpha_shape(batch.initial_com[batch.success]).area),
+                "adaptive_zero_velocity": zero_velocity_range(region),
+                "normalised": normalised_figures({"adaptive": region}, units),
             }
             polygons = {"adaptive": to_geojson(region), "br": to_geojson(region)}
         else:
@@ -97,6 +118,7 @@ def compute_region(
             "model_sha256": model_hash(pelvis_joint),
             "profile": profile.model_dump(),
             "profile_adaptation": profile_adaptation(controller, profile),
+            **model_record(env_config),
             "seed": seed,
             "code_version": git_commit(),
         },

@@ -75,7 +75,7 @@ class BatchedBalanceEnv:
             """Each environment's platform translation (engine.sim.support); set it before a reset."""
         self.length_scale = 1.0 if self.config.body is None else self.config.body.length_scale
         if self.config.body is not None:  # the human model: the single model and every copy scaled in place
-            from engine.human.scaling import scale_env_models
+            from engine.sim.human.scaling import scale_env_models
 
             scale_env_models(self.model, self.world, self.config.body, n_envs)
         self.data = mujoco.MjData(self.world)
@@ -159,6 +159,7 @@ class BatchedBalanceEnv:
         environments (float32): the MCN's training tuples, as MASS logs them."""
         self.latency_ms = np.full(n, self.config.latency_ms)
         """(N,) each environment's sensorimotor latency (ms; engine.sim.latency), set by set_latency."""
+        self._quiet_torques: np.ndarray | None = None  # (6,) quiet stance's joint torques, on first use
         self.senses: DelayedSenses | None = None
         """The delay lines (engine.sim.senses), once any environment has a latency or the observation stacks
         history; None otherwise, and then the controller senses the current state (the paper)."""
@@ -188,7 +189,8 @@ class BatchedBalanceEnv:
 
         initial_ankle (k, 2) gives (angle, velocity) per reset environment instead of sampling them.
         initial_activation (k, 18) gives their muscles' activations at t = 0 (engine.protocols: an unexpected
-        perturbation) instead of the first step's excitations (the paper's anticipation).
+        perturbation) instead of the first step's excitations (the paper's anticipation). Without it, the
+        config's `start` decides: unexpected starts them at quiet stance's activations (quiet_stance_activations).
         """
         mask = np.ones(self.n_envs, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
         ids = np.flatnonzero(mask)
@@ -231,7 +233,22 @@ class BatchedBalanceEnv:
         self.coordinator.reset(mask)
         if self.senses is not None:
             self.senses.fill(ids, self.sensors, self._pd_positions, self.qvel)
+        if initial_activation is None and self.config.start == "unexpected" and ids.size:
+            self.activation[ids] = self.quiet_stance_activations(ids)
+            self.fresh[ids] = False
         return self.observation()
+
+    def quiet_stance_activations(self, ids: np.ndarray) -> np.ndarray:
+        """(k, 18) the activations that hold the target posture's quiet-stance torques (engine.protocols.
+        muscle_state) at environments `ids`' current state, with each one's own muscles. Solved one
+        environment at a time: a batched solve differs in the last bit with the batch, and which trials reset
+        together depends on when others end."""
+        from engine.sim.muscle_state import holding_activations, quiet_stance_torques
+
+        if self._quiet_torques is None:
+            self._quiet_torques = quiet_stance_torques(self)
+        held = [holding_activations(self, np.array([i]), self._quiet_torques[None]) for i in ids]
+        return np.concatenate(held) if held else np.zeros((0, self.model.ntendon))
 
     def set_profiles(
         self, ids: np.ndarray, strength: np.ndarray, tau_act_scale: np.ndarray, tau_deact_scale: np.ndarray
@@ -537,8 +554,8 @@ class BatchedBalanceEnv:
 
 
 def _human(body) -> MuscleParameters:
-    """The human model's healthy muscles for a body (engine.human.calibration)."""
-    from engine.human.calibration import human_reference_muscles
+    """The human model's healthy muscles for a body (engine.sim.human.calibration)."""
+    from engine.sim.human.calibration import human_reference_muscles
 
     return human_reference_muscles(body)
 

@@ -3,14 +3,14 @@ that the command line and the service read them without loading the simulator.""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Annotated, get_args
+from dataclasses import asdict, dataclass, field
+from typing import Annotated, Literal, get_args
 
 import numpy as np
 from annotated_types import Ge, Interval
 
-from engine.human.body import Body
 from engine.model.mjcf import PelvisJoint
+from engine.sim.human.body import Body
 from engine.sim.latency import check_latency
 from engine.sim.profiles import PROFILE_FEATURES
 from engine.sim.rewards import RewardConfig
@@ -22,6 +22,10 @@ engine.sim.balance_env)."""
 LATERAL_OBSERVATION_DIM = 14
 """What the free pelvis adds to the body's observation: y and its velocity of the same 7 COMs."""
 TARGET_ANKLE = np.radians(5.56)
+Start = Literal["anticipated", "unexpected"]
+"""How a trial's muscles start (EnvConfig.start)."""
+Model = Literal["paper", "human"]
+"""Which model a controller drives (driven_model)."""
 
 
 @dataclass(frozen=True)
@@ -74,8 +78,12 @@ class EnvConfig:
     platform: bool = False
     """Stand on a platform that can translate (engine.model.platform) instead of the fixed floor."""
     body: Body | None = None
-    """The human model's body (engine.human.body: height, mass, sex): every copy scaled to it in place and the
-    healthy muscles its calibrated reference (engine.human.calibration). None: the paper model, unchanged."""
+    """The human model's body (engine.sim.human.body: height, mass, sex): every copy scaled to it in place and the
+    healthy muscles its calibrated reference (engine.sim.human.calibration). None: the paper model, unchanged."""
+    start: Start = "anticipated"
+    """How every reset starts the muscles: anticipated, activations equal the first physics step's excitations
+    (the paper); unexpected, at the activations that hold quiet stance (engine.sim.muscle_state), which an
+    unexpected perturbation finds them at. The `region` protocol of the human model is the region under it."""
 
     def __post_init__(self) -> None:
         if self.pelvis_joint not in get_args(PelvisJoint):
@@ -83,6 +91,20 @@ class EnvConfig:
         check_latency(self.latency_ms)
         if self.observation_history < 1:
             raise ValueError(f"observation_history must be at least 1, got {self.observation_history}")
+        if self.start not in get_args(Start):
+            raise ValueError(f"start must be one of {get_args(Start)}, got {self.start!r}")
+
+
+def driven_model(config: EnvConfig) -> Model:
+    """The model a controller of this config drives: human when it has a body, the paper model otherwise."""
+    return "paper" if config.body is None else "human"
+
+
+def model_record(config: EnvConfig) -> dict:
+    """What a result records of the model it ran: {"model": paper|human, "body": {height_m, mass_kg, sex} or
+    None, "latency_ms", "start"} (saved controllers' metadata, regions' and evaluations' provenance)."""
+    body = None if config.body is None else asdict(config.body)
+    return {"model": driven_model(config), "body": body, "latency_ms": config.latency_ms, "start": config.start}
 
 
 def action_dim(config: EnvConfig) -> int:
@@ -90,11 +112,22 @@ def action_dim(config: EnvConfig) -> int:
     return 3 if config.symmetric_action else 6
 
 
+def observation_layout(config: EnvConfig) -> tuple[tuple[str, int], ...]:
+    """The observation's blocks in order, (name, size): "body0" (the newest body state: 28 values, and 14
+    lateral ones with the free pelvis), "body1"... for each stacked control step, then "targets" (the
+    filtered targets of the action's joints, when smoothing is on), "profile" and "latency" (when the
+    controller observes them)."""
+    body = BODY_OBSERVATION_DIM + (LATERAL_OBSERVATION_DIM if config.pelvis_joint == "free" else 0)
+    blocks = [(f"body{k}", body) for k in range(config.observation_history)]
+    if config.target_smoothing_s > 0:
+        blocks.append(("targets", action_dim(config)))
+    if config.profile_observation:
+        blocks.append(("profile", PROFILE_FEATURES))
+        if config.latency_observation:
+            blocks.append(("latency", 1))
+    return tuple(blocks)
+
+
 def observation_dim(config: EnvConfig) -> int:
-    """The body's 28 values (and 14 lateral ones with the free pelvis) per stacked control step, then the
-    filtered targets of the action's joints when smoothing is on, then the muscle profile (and the latency)
-    when the controller observes it."""
-    lateral = LATERAL_OBSERVATION_DIM if config.pelvis_joint == "free" else 0
-    smoothing = action_dim(config) if config.target_smoothing_s > 0 else 0
-    profile = PROFILE_FEATURES + int(config.latency_observation) if config.profile_observation else 0
-    return (BODY_OBSERVATION_DIM + lateral) * config.observation_history + smoothing + profile
+    """The size of observation_layout's blocks together."""
+    return sum(size for _, size in observation_layout(config))

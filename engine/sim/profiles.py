@@ -18,8 +18,8 @@ import numpy as np
 from annotated_types import Interval
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from engine.human.measures import ActionMeasure, check_action_keys
 from engine.model.compiled import MUSCLE_NAMES, SIDES
+from engine.sim.human.measures import ActionMeasure, check_action_keys
 from engine.sim.latency import LATENCY_MAX_MS, LATENCY_MIN_MS, check_latency
 from engine.sim.muscles import MuscleParameters
 
@@ -68,8 +68,8 @@ class MuscleProfile(BaseModel):
 
     joint_strength: dict[str, ActionMeasure] | None = Field(
         None,
-        description="the human model only (engine.human.measured): strength measured per joint action "
-        "(engine.human.norms.ACTIONS, or one with _r / _l) as nm, nm_per_kg or fraction_of_norm",
+        description="the human model only (engine.sim.human.measured): strength measured per joint action "
+        "(engine.sim.human.norms.ACTIONS, or one with _r / _l) as nm, nm_per_kg or fraction_of_norm",
     )
 
     @field_validator("joint_strength")
@@ -117,7 +117,9 @@ class MuscleProfile(BaseModel):
 
     def muscles(self) -> MuscleParameters:
         if self.joint_strength:
-            raise ValueError("joint_strength is strength in N m of the human model: engine.human.subject.human_muscles")
+            raise ValueError(
+                "joint_strength is strength in N m of the human model: engine.sim.human.subject.human_muscles"
+            )
         return MuscleParameters.from_tables().scaled(self.strength_vector(), self.tau_act_scale, self.tau_deact_scale)
 
     def patient_muscles(self) -> MuscleParameters | None:

@@ -6,19 +6,16 @@ paper's analyses all call `run_trials`.
 
 from __future__ import annotations
 
-import multiprocessing as mp
 from collections.abc import Callable
 from dataclasses import dataclass, fields
-from multiprocessing.sharedctypes import Synchronized
 from typing import Protocol
 
 import numpy as np
 
-from engine.learn.controller import Controller, LearnedController, load_controller, make_env, with_latency
-from engine.processes import die_with_parent, single_thread_torch
+from engine.control.controller import Controller, LearnedController, make_env, with_subject
 from engine.sim.balance_env import SUCCESS_REASONS
+from engine.sim.human.body import Body
 from engine.sim.muscles import MuscleParameters
-from engine.sim.rsi import REFERENCE_ANKLE_RAD
 
 SETTLE_SPEED = 0.03
 """m/s: a trial has settled once its COM speed stays below this for good. The shipped controllers keep a
@@ -146,6 +143,7 @@ def run_trials(
     on_trials_ended: Callable[[int], None] | None = None,
     stochastic: bool = False,
     latency_ms: float | None = None,
+    body: Body | None = None,
 ) -> TrialBatch:
     """Run one episode per row of initial_ankle (K, 2) with the controller on one batched environment.
 
@@ -156,9 +154,10 @@ def run_trials(
     stochastic: a learned controller's actions are drawn from its policy's Gaussian (seeded by `seed`), as in
     training, instead of its mean.
     latency_ms: the sensorimotor latency of the body (engine.sim.latency) instead of the controller's config's.
+    body: the human model scaled to this body (engine.sim.human) instead of the controller's config's body;
+    `muscles` must then be this body's (engine.sim.human.subject.subject_muscles).
     """
-    if latency_ms is not None:
-        controller = with_latency(controller, latency_ms)
+    controller = with_subject(controller, body, latency_ms)
     if stochastic:
         if not isinstance(controller, LearnedController):
             raise ValueError(f"controller: {controller.name} has no stochastic policy, only a learned one has")
@@ -266,6 +265,9 @@ class TrialChunk:
     full_history: bool
     stochastic: bool = False
     latency_ms: float | None = None
+    body: Body | None = None
+    """The subject's body (None: the controller's own): it travels with the chunk, since a worker rebuilds
+    the controller from its spec."""
 
     def run(
         self,
@@ -285,6 +287,7 @@ class TrialChunk:
             on_trials_ended,
             self.stochastic,
             self.latency_ms,
+            self.body,
         )
 
 
@@ -298,6 +301,7 @@ def plan_chunks(
     full_history: bool,
     stochastic: bool = False,
     latency_ms: float | None = None,
+    body: Body | None = None,
 ) -> list[TrialChunk]:
     """The trials cut into `chunks` consecutive chunks of equal size (the last may be shorter); each chunk's
     seed is `seed` plus the index of its first trial.
@@ -317,6 +321,7 @@ def plan_chunks(
             full_history,
             stochastic,
             latency_ms,
+            body,
         )
         for i in range(0, K, size)
     ]
@@ -339,280 +344,3 @@ class TrialBackend(Protocol):
         ...
 
     def close(self) -> None: ...
-
-
-class InProcess:
-    """The chunks one after another in this process (one worker); progress as trials end."""
-
-    width = 1
-    _torch_threads: int | None = None
-    """The caller's torch thread count while open."""
-
-    def open(self, spec: str, controller: Controller, muscles: MuscleParameters | None) -> None:
-        import torch
-
-        self._controller, self._muscles = controller, muscles
-        # One trial's networks are a few small matrix products a step: a second torch thread only spins
-        # (40 trials took 89 s of CPU with two threads, 24 s with one, on this 2-core machine). Restored on close.
-        self._torch_threads = torch.get_num_threads()
-        torch.set_num_threads(1)
-
-    def map(self, chunks: list[TrialChunk], ended: Callable[[int], None]) -> list[TrialBatch]:
-        count = 0
-
-        def on_trials_ended(k: int) -> None:
-            nonlocal count
-            count += k
-            ended(count)
-
-        return [chunk.run(self._controller, self._muscles, on_trials_ended) for chunk in chunks]
-
-    def close(self) -> None:
-        if self._torch_threads is not None:
-            import torch
-
-            torch.set_num_threads(self._torch_threads)
-            self._torch_threads = None
-
-
-_WORKER: dict = {}
-
-
-def _start_worker(ended: Synchronized) -> None:
-    die_with_parent()
-    single_thread_torch()
-    _WORKER["ended"] = ended
-
-
-def _init_worker(spec: str, muscles: MuscleParameters | None, ended: Synchronized) -> None:
-    _start_worker(ended)
-    _WORKER["controller"] = load_controller(spec)
-    _WORKER["muscles"] = muscles
-
-
-def _count_ended(k: int) -> None:
-    counter = _WORKER["ended"]
-    with counter.get_lock():
-        counter.value += k
-
-
-def _run_in_worker(chunk: TrialChunk) -> TrialBatch:
-    return chunk.run(_WORKER["controller"], _WORKER["muscles"], _count_ended)
-
-
-class LocalPool:
-    """`workers` spawned processes that load the controller once and stay up until `close`; progress comes
-    from a counter they share."""
-
-    def __init__(self, workers: int = 2) -> None:
-        self.width = workers
-        self._pool = None
-        self._ended: Synchronized | None = None
-
-    def open(self, spec: str, controller: Controller, muscles: MuscleParameters | None) -> None:
-        self._start(_init_worker, spec, muscles)
-
-    def _start(self, initializer: Callable, *arguments) -> None:
-        """The spawned workers, each running `initializer(*arguments, ended)` with the shared counter."""
-        context = mp.get_context("spawn")
-        self._ended = context.Value("q", 0)
-        self._pool = context.Pool(self.width, initializer, (*arguments, self._ended))
-
-    def map(self, chunks: list[TrialChunk], ended: Callable[[int], None]) -> list[TrialBatch]:
-        return self._map(_run_in_worker, [(chunk,) for chunk in chunks], ended)
-
-    def _map(self, function: Callable, arguments: list[tuple], ended: Callable[[int], None]) -> list[TrialBatch]:
-        assert self._pool is not None and self._ended is not None, "open() first"
-        self._ended.value = 0
-        pending = self._pool.starmap_async(function, arguments, chunksize=1)
-        while not pending.ready():
-            pending.wait(PROGRESS_POLL_S)
-            ended(self._ended.value)
-        return pending.get()
-
-    def close(self) -> None:
-        if self._pool is not None:
-            self._pool.terminate()
-            self._pool.join()
-            self._pool = None
-
-
-def _run_in_warm_worker(job: tuple[int, str, MuscleParameters | None], chunk: TrialChunk) -> TrialBatch:
-    number, spec, muscles = job
-    if _WORKER.get("job") != number:  # the first chunk of a new open(): load what it names
-        _WORKER.update(job=number, controller=load_controller(spec), muscles=muscles)
-    return _run_in_worker(chunk)
-
-
-class WarmPool(LocalPool):
-    """`workers` spawned processes that outlive the runners using them: each `open` names a controller and
-    profile, which every worker loads with its first chunk. For a caller that runs short batches of trials
-    often (a training validating its networks), which would otherwise pay a process start each time.
-
-    `close` leaves the processes up (a TrialRunner closes its back end on exit); `shutdown` ends them."""
-
-    def __init__(self, workers: int = 2) -> None:
-        super().__init__(workers)
-        self._job: tuple[int, str, MuscleParameters | None] | None = None
-        self._opened = 0
-
-    def open(self, spec: str, controller: Controller, muscles: MuscleParameters | None) -> None:
-        if self._pool is None:
-            self._start(_start_worker)
-        self._opened += 1  # a new number even for the same path: the controller there may have been rewritten
-        self._job = (self._opened, spec, muscles)
-
-    def map(self, chunks: list[TrialChunk], ended: Callable[[int], None]) -> list[TrialBatch]:
-        assert self._job is not None, "open() first"
-        return self._map(_run_in_warm_worker, [(self._job, chunk) for chunk in chunks], ended)
-
-    def close(self) -> None:
-        self._job = None
-
-    def shutdown(self) -> None:
-        super().close()
-
-
-def default_backend(workers: int) -> TrialBackend:
-    """The Ray cluster made current by `engine.cluster.use_cluster`, else `workers` local processes."""
-    from engine.cluster import current_cluster
-
-    cluster = current_cluster()
-    if cluster is not None:
-        from engine.trials.ray_backend import RayTrials
-
-        return RayTrials(cluster)
-    return LocalPool(workers) if workers > 1 else InProcess()
-
-
-class TrialRunner:
-    """Runs batches of trials of one controller (and muscle profile) through a TrialBackend: `workers` spawned
-    processes by default, a Ray cluster inside `use_cluster`.
-
-    The back end loads the controller once and stays up between calls (a boundary search calls it once
-    per bisection round). Use as a context manager.
-    """
-
-    def __init__(
-        self,
-        spec: str,
-        workers: int = 2,
-        n_envs: int = 64,
-        muscles: MuscleParameters | None = None,
-        rest_exit_s: float | None = None,
-        backend: TrialBackend | None = None,
-        latency_ms: float | None = None,
-    ):
-        """rest_exit_s: end trials early after this long at rest (RestExit), anchored where this controller
-        and profile come to rest from the target posture (one full trial, run on first use); no early exit
-        when None or when that trial fails. backend: where the chunks run; None: `default_backend(workers)`.
-        latency_ms: the body's sensorimotor latency (engine.sim.latency; a profile's), else the controller's."""
-        self.spec, self.workers, self.n_envs = str(spec), workers, n_envs
-        self.latency_ms = latency_ms
-        self.muscles, self.rest_exit_s = muscles, rest_exit_s
-        self.backend = backend
-        self._open: TrialBackend | None = None
-        self._local: Controller | None = None
-        self._rest_exit: RestExit | None = None
-        self._rest_probed = False
-
-    def __enter__(self) -> TrialRunner:
-        # Loaded here even for the pool: a pool whose initializer raises respawns its workers forever, so a
-        # missing or unreadable controller must fail in this process, before any worker starts.
-        self._local = load_controller(self.spec)
-        backend = self.backend or default_backend(self.workers)
-        backend.open(self.spec, self._local, self.muscles)
-        self._open = backend
-        return self
-
-    def __exit__(self, *exc) -> None:
-        if self._open is not None:
-            self._open.close()
-            self._open = None
-
-    @property
-    def controller(self) -> Controller:
-        """The controller the trials run (loaded on first use outside `with`): its env_config is their task."""
-        if self._local is None:
-            self._local = load_controller(self.spec)
-        return self._local
-
-    def run(
-        self,
-        initial_ankle: np.ndarray,
-        keep_trajectories: bool = False,
-        seed: int = 0,
-        progress: Callable[[int, int], None] | None = None,
-        full_history: bool = False,
-        stochastic: bool = False,
-    ) -> TrialBatch:
-        """One trial per row of initial_ankle (K, 2), results in the same order; `stochastic` as run_trials."""
-        rest_exit = None if stochastic else self.rest_exit  # a sampling policy does not come to rest
-        return self._run(initial_ankle, keep_trajectories, seed, progress, full_history, rest_exit, stochastic)
-
-    @property
-    def rest_exit(self) -> RestExit | None:
-        """The early-exit rule in use (probing the resting point on first use), or None."""
-        if self.rest_exit_s is not None and not self._rest_probed:
-            probe = self._run(np.array([[REFERENCE_ANKLE_RAD, 0.0]]), False, 0, None, False, None)
-            if probe.success[0]:
-                self._rest_exit = RestExit(self.rest_exit_s, float(probe.final_com[0, 0]))
-            self._rest_probed = True
-        return self._rest_exit
-
-    def _run(
-        self,
-        initial_ankle: np.ndarray,
-        keep_trajectories: bool,
-        seed: int,
-        progress: Callable[[int, int], None] | None,
-        full_history: bool,
-        rest_exit: RestExit | None,
-        stochastic: bool = False,
-    ) -> TrialBatch:
-        initial_ankle = np.asarray(initial_ankle, dtype=float).reshape(-1, 2)
-        backend = self._open
-        if backend is None:  # used outside `with`: one worker, this process
-            backend = InProcess()
-            backend.open(self.spec, self.controller, self.muscles)
-        K = len(initial_ankle)
-        chunks = plan_chunks(
-            initial_ankle,
-            backend.width,
-            self.n_envs,
-            keep_trajectories,
-            seed,
-            rest_exit,
-            full_history,
-            stochastic,
-            self.latency_ms,
-        )
-        reported = 0
-
-        def ended(count: int) -> None:
-            nonlocal reported
-            count = min(count, K)
-            if progress is not None and count > reported:
-                progress(count, K)
-                reported = count
-
-        parts = backend.map(chunks, ended)
-        if progress is not None and reported < K:
-            progress(K, K)
-        return TrialBatch.concatenate(parts)
-
-
-def run_trials_parallel(
-    spec: str,
-    initial_ankle: np.ndarray,
-    workers: int = 2,
-    n_envs: int = 64,
-    muscles: MuscleParameters | None = None,
-    keep_trajectories: bool = False,
-    seed: int = 0,
-    rest_exit_s: float | None = None,
-) -> TrialBatch:
-    """One-off TrialRunner call; spec is a controller directory or 'baseline'. Inside `use_cluster`, on the
-    cluster."""
-    with TrialRunner(spec, workers, n_envs, muscles, rest_exit_s) as runner:
-        return runner.run(initial_ankle, keep_trajectories, seed)

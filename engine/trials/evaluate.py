@@ -10,9 +10,14 @@ import numpy as np
 from engine.model.compiled import MUSCLE_NAMES, SIDED_MUSCLE_NAMES, SIDES, named
 from engine.provenance import controller_hash, model_hash
 from engine.sim.balance_env import TERMINATION_REASONS
+from engine.sim.config import model_record
+from engine.sim.human.body import Body
+from engine.sim.human.subject import subject_muscles
 from engine.sim.muscles import MuscleParameters
+from engine.sim.profiles import MuscleProfile
 from engine.sim.rsi import REFERENCE_ANKLE_RAD, InitialStateDistribution, method_distribution
-from engine.trials.episodes import SETTLE_SPEED, SWAY_WINDOW_S, TrialBatch, TrialRunner
+from engine.trials.episodes import SETTLE_SPEED, SWAY_WINDOW_S, TrialBatch
+from engine.trials.runner import TrialRunner
 
 REST_TARGETS = {"sum_max": 1.0, "tib_ant_max": 0.05, "side_difference_max": 0.02}
 """Targets for the mean activations at rest (per muscle, 0-1): in quiet standing a person holds the ankle
@@ -134,17 +139,28 @@ def evaluate(
     muscles: MuscleParameters | None = None,
     progress: Callable[[int, int], None] | None = None,
     stochastic: bool = False,
+    profile: MuscleProfile | None = None,
+    body: Body | None = None,
 ) -> dict:
     """Evaluate the controller `spec` (a directory or 'baseline') on `trials` method-2 test states;
     progress(done, total) is called as trials end. stochastic: the learned policy samples its actions, as
-    in training (the shipped figures are of its mean, the deterministic policy)."""
+    in training (the shipped figures are of its mean, the deterministic policy).
+
+    profile: the subject's, in the model the controller drives (engine.sim.human.subject.subject_muscles;
+    its latency_ms overrides the controller's), used when `muscles` is None; body: the subject's body (None:
+    the controller's own)."""
     initial = sample_initial_states(trials, seed)
-    with TrialRunner(str(spec), workers, muscles=muscles) as runner:
+    latency_ms = profile.latency_ms if profile is not None else None
+    runner = TrialRunner(str(spec), workers, muscles=muscles, latency_ms=latency_ms, body=body)
+    if muscles is None and profile is not None:
+        runner.muscles = subject_muscles(runner.controller.env_config, profile)
+    with runner:
         batch = runner.run(initial, seed=seed, progress=progress, stochastic=stochastic)
     return {
         "controller": str(spec),
         "controller_sha256": controller_hash(spec),
         "model_sha256": model_hash(runner.controller.env_config.pelvis_joint),
+        **model_record(runner.controller.env_config),
         "seed": seed,
         "policy": "stochastic" if stochastic else "deterministic",
         "distribution": f"method-2 test: ankle N({REFERENCE_ANKLE_RAD}, 0.1) rad, velocity N(-omega * angle, 0.1)"

@@ -17,7 +17,7 @@ from collections.abc import Callable
 import ray
 
 from engine.cluster import ProgressBoard, RayCluster
-from engine.learn.controller import Controller
+from engine.control.controller import Controller
 from engine.processes import single_thread_torch
 from engine.sim.muscles import MuscleParameters
 from engine.trials.episodes import PROGRESS_POLL_S, TrialBatch, TrialChunk

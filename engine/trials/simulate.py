@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from engine.learn.controller import Controller
+from engine.control.controller import Controller
 from engine.model.compiled import SIDED_MUSCLE_NAMES
 from engine.sim.balance_env import TERMINATION_REASONS
 from engine.sim.muscles import MuscleParameters

@@ -6,6 +6,6 @@ The paper model (engine.model, engine.sim with no body) stays exactly as it is; 
 - norms: young-adult isometric joint torques by sex and body size, each with its posture and source;
 - strength: the model's maximum isometric torque of each joint action, from its own muscles and moment arms;
 - calibration: per-muscle strength scales that put the model's torques on the norms (the human reference);
-- measured: a profile's strength as measured torque or as a fraction of the norm, turned into muscle scales;
-- cli_strength: `balance model strength`.
+- measured: a profile's strength as measured torque or as a fraction of the norm, turned into muscle scales
+  (`balance model strength`: engine.commands.strength).
 """

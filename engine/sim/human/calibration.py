@@ -16,10 +16,10 @@ from functools import cache
 import numpy as np
 from scipy.optimize import least_squares
 
-from engine.human.body import Body
-from engine.human.norms import action_norm, norms
-from engine.human.scaling import body_model, body_muscles
-from engine.human.strength import norm_postures, torque_contributions
+from engine.sim.human.body import Body
+from engine.sim.human.norms import action_norm, norms
+from engine.sim.human.scaling import body_model, body_muscles
+from engine.sim.human.strength import norm_postures, torque_contributions
 from engine.sim.muscles import MuscleParameters
 
 MATCH_WEIGHT = 1e4

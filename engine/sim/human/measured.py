@@ -1,8 +1,8 @@
-"""Measured strength (engine.human.measures) turned into per-muscle strength scales of the human reference.
+"""Measured strength (engine.sim.human.measures) turned into per-muscle strength scales of the human reference.
 
 Per side, each measured action sets a target torque (N m; N m/kg times body mass; a fraction times the norm).
 The model's own torque of that action at the norm's posture, with the human reference's muscles, is a sum over
-its agonists; engine.human.calibration.solve_scales finds the agonists' scales that make every measured action
+its agonists; engine.sim.human.calibration.solve_scales finds the agonists' scales that make every measured action
 of the side match its target, starting from one scale per action (target over the reference's torque) and
 moving a biarticular muscle shared by two measured actions only as far as both need. Muscles that serve no
 measured action keep scale 1. Each scale records the measures it came from.
@@ -14,13 +14,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engine.human.body import Body
-from engine.human.calibration import human_reference_muscles, solve_scales
-from engine.human.measures import ActionMeasure
-from engine.human.norms import ACTIONS, action_norm
-from engine.human.scaling import body_model
-from engine.human.strength import agonist_mask, norm_postures, torque_contributions
 from engine.model.compiled import MUSCLE_NAMES, SIDES
+from engine.sim.human.body import Body
+from engine.sim.human.calibration import human_reference_muscles, solve_scales
+from engine.sim.human.measures import ActionMeasure
+from engine.sim.human.norms import ACTIONS, action_norm
+from engine.sim.human.scaling import body_model
+from engine.sim.human.strength import agonist_mask, norm_postures, torque_contributions
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,5 @@
 """A profile's strength as measured on a dynamometer: per joint action and side, in N m, N m/kg, or as a
-fraction of the norm (engine.human.norms). Validation only; engine.human.measured turns these into muscles."""
+fraction of the norm (engine.sim.human.norms). Validation only; engine.sim.human.measured turns these into muscles."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import math
 
 from pydantic import BaseModel, ConfigDict, field_validator, model_validator
 
-from engine.human.norms import ACTIONS
 from engine.model.compiled import SIDES
+from engine.sim.human.norms import ACTIONS
 
 MEASURE_RANGES = {"nm": (0.0, 600.0, "N m"), "nm_per_kg": (0.0, 8.0, "N m/kg"), "fraction_of_norm": (0.0, 2.0, "")}
 """Allowed range and unit of each way to give a measure."""

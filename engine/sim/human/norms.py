@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from engine.human.body import Body, Sex
+from engine.sim.human.body import Body, Sex
 
 ANDERSON_GRAVITY = 9.81
 """The g of Anderson et al.'s normalisation (RBDL's comment: it must stay 9.81 whatever the model's gravity)."""

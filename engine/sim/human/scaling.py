@@ -19,8 +19,8 @@ from dataclasses import dataclass, replace
 import mujoco
 import numpy as np
 
-from engine.human.body import Body
 from engine.model.compiled import PelvisJoint, load_model, model_index
+from engine.sim.human.body import Body
 from engine.sim.muscles import MuscleParameters
 
 

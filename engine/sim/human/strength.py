@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from engine.human.body import Sex
-from engine.human.norms import ACTIONS, action_norm
 from engine.model.compiled import MUSCLE_NAMES, SIDES, dense_tendon_jacobian, model_index, pose_legs
+from engine.sim.human.body import Sex
+from engine.sim.human.norms import ACTIONS, action_norm
 from engine.sim.muscles import MuscleParameters, muscle_state
 
 
@@ -46,7 +46,7 @@ def agonist_mask() -> np.ndarray:
 
 
 def norm_postures(sex: Sex) -> np.ndarray:
-    """(6, 3) the model's hip, knee, ankle angles (deg) of each action's norm (engine.human.norms)."""
+    """(6, 3) the model's hip, knee, ankle angles (deg) of each action's norm (engine.sim.human.norms)."""
     return np.array([action_norm(a, sex).posture_deg() for a in ACTIONS])
 
 

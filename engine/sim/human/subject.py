@@ -1,12 +1,14 @@
-"""A subject's muscles in the human model: the body's calibrated reference times the profile's scales."""
+"""A subject's muscles in the human model: the body's calibrated reference times the profile's scales; and in
+whichever model a controller drives (subject_muscles)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from engine.human.body import Body
-from engine.human.calibration import human_reference_muscles
-from engine.human.measured import measured_scales
+from engine.sim.config import EnvConfig
+from engine.sim.human.body import PAPER_BODY, Body
+from engine.sim.human.calibration import human_reference_muscles
+from engine.sim.human.measured import measured_scales
 from engine.sim.muscles import MuscleParameters
 from engine.sim.profiles import MuscleProfile
 
@@ -37,3 +39,34 @@ def human_muscles(body: Body, profile: MuscleProfile | None = None) -> tuple[Mus
 def muscle_scales_of(muscles: MuscleParameters, body: Body) -> np.ndarray:
     """(18,) peak forces of `muscles` over the human reference's for `body`."""
     return muscles.max_force / human_reference_muscles(body).max_force
+
+
+def subject_muscles(
+    env_config: EnvConfig, profile: MuscleProfile | None = None, body: Body | None = None
+) -> MuscleParameters | None:
+    """A subject's muscles in the model a controller of `env_config` drives, or None for the healthy muscles
+    (the environment's own: the tables' in the paper model, the body's calibrated reference in the human one).
+
+    body: the subject's (None: the controller's, env_config.body). With neither, the paper model's
+    profile.patient_muscles(); otherwise the human model's human_muscles(body, profile). Returns
+    MuscleParameters (18 muscles) or None."""
+    profile = profile or MuscleProfile()
+    body = body or env_config.body
+    if body is None:
+        return profile.patient_muscles()
+    if profile.is_healthy():
+        return None
+    return human_muscles(body, profile)[0]
+
+
+def subject_body(
+    height_m: float | None, mass_kg: float | None, sex: str | None, default: Body | None = None
+) -> tuple[Body, list[str]]:
+    """A subject's Body from what was recorded (each field may be missing), and the fields that were missing
+    and took `default`'s value (the controller's body; the paper model's subject, PAPER_BODY, when None).
+    Raises ValueError naming a recorded value outside Body's ranges."""
+    default = default or PAPER_BODY
+    recorded = {"height_m": height_m, "mass_kg": mass_kg, "sex": sex}
+    missing = [name for name, value in recorded.items() if value is None]
+    values = {name: getattr(default, name) if value is None else value for name, value in recorded.items()}
+    return Body(**values), missing

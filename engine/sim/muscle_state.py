@@ -29,6 +29,6 @@ def quiet_stance_torques(env: BatchedBalanceEnv) -> np.ndarray:
 
 def unexpected_start(env: BatchedBalanceEnv, ids: np.ndarray) -> np.ndarray:
     """Activations (k, 18) of quiet stance for environments `ids` (reset, at their initial state): the
-    muscles hold the target posture's torques, whatever the state the trial starts from."""
-    torques = np.tile(quiet_stance_torques(env), (len(ids), 1))
-    return holding_activations(env, ids, torques)
+    muscles hold the target posture's torques, whatever the state the trial starts from. What a reset gives
+    every environment under EnvConfig.start = "unexpected" (BatchedBalanceEnv.quiet_stance_activations)."""
+    return env.quiet_stance_activations(np.asarray(ids, dtype=np.int64))

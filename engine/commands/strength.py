@@ -4,15 +4,26 @@ posture of its norm, beside the norm it is calibrated to (and the paper model's 
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
-from engine.human.body import HEIGHT_RANGE_M, MASS_RANGE_KG, PAPER_BODY, Body
+import numpy as np
+
+from engine.commands.common import JSON_HELP, load_profile, print_result
+from engine.model.compiled import MUSCLE_NAMES, SIDES, load_model, named
 from engine.options import float_range
+from engine.sim.human.body import HEIGHT_RANGE_M, MASS_RANGE_KG, PAPER_BODY, Body
+from engine.sim.human.calibration import calibration_scales
+from engine.sim.human.norms import ACTIONS, SOURCE, action_norm
+from engine.sim.human.scaling import body_model
+from engine.sim.human.strength import isometric_torques, norm_postures
+from engine.sim.human.subject import human_muscles
+from engine.sim.muscles import MuscleParameters
+from engine.sim.profiles import MuscleProfile
 
-JSON_HELP = "print the result as JSON instead of text"
 JOINTS = ("hip_flexion", "knee_angle", "ankle_angle")
 
 
-def add_strength_parser(model_commands: argparse._SubParsersAction) -> None:
+def add_parser(model_commands: Any) -> None:
     """Register `strength` among `balance model`'s subcommands."""
     p = model_commands.add_parser(
         "strength", help="isometric joint torques (N m) of the human model against young-adult norms"
@@ -35,18 +46,8 @@ def add_strength_parser(model_commands: argparse._SubParsersAction) -> None:
     p.set_defaults(fn=cmd_model_strength)
 
 
-def strength_report(body: Body, profile=None) -> dict:
+def strength_report(body: Body, profile: MuscleProfile | None = None) -> dict:
     """The command's result for a body and an optional MuscleProfile."""
-    import numpy as np
-
-    from engine.human.calibration import calibration_scales
-    from engine.human.norms import ACTIONS, SOURCE, action_norm
-    from engine.human.scaling import body_model
-    from engine.human.strength import isometric_torques, norm_postures
-    from engine.human.subject import human_muscles
-    from engine.model.compiled import MUSCLE_NAMES, SIDES, load_model, named
-    from engine.sim.muscles import MuscleParameters
-
     muscles, provenance = human_muscles(body, profile)
     torque = isometric_torques(body_model(body), muscles, body.sex)
     paper = isometric_torques(load_model(), MuscleParameters.from_tables(), body.sex)
@@ -83,12 +84,10 @@ def strength_report(body: Body, profile=None) -> dict:
 
 
 def cmd_model_strength(args: argparse.Namespace) -> int:
-    from engine.cli import _print, load_profile
-
     body = Body(args.height_m, args.mass_kg, args.sex)
     profile = load_profile(args.profile) if args.profile else None
     result = strength_report(body, profile)
     if args.profile:
         result["profile"] = args.profile
-    _print(result, args.json)
+    print_result(result, args.json)
     return 0

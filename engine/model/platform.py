@@ -19,6 +19,7 @@ import mujoco
 import numpy as np
 
 from engine.model.compiled import PelvisJoint, model_path
+from engine.model.world import compile_world
 
 PLATFORM_BODY, PLATFORM_JOINT = "platform", "platform_x"
 PLATFORM_MASS = 100.0
@@ -74,19 +75,7 @@ def _compiled_single(pelvis_joint: PelvisJoint) -> mujoco.MjModel:
 
 @cache
 def _compiled_world(n: int, pelvis_joint: PelvisJoint) -> mujoco.MjModel:
-    world = platform_spec(pelvis_joint)
-    for elements in ("bodies", "sensors", "actuators", "tendons", "keys", "pairs"):
-        source = world.worldbody.bodies if elements == "bodies" else getattr(world, elements)
-        for element in list(source):
-            world.delete(element)
-    for i in range(n):
-        copy_spec = platform_spec(pelvis_joint)
-        copy_spec.delete(copy_spec.geom("floor"))
-        copy_spec.delete(copy_spec.key("upright"))
-        world.attach(copy_spec, prefix=f"b{i}/", frame=world.worldbody.add_frame())
-    m = world.compile()
-    m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
-    return m
+    return compile_world(n, lambda: platform_spec(pelvis_joint), ("pairs",))
 
 
 def load_platform_world(n: int, pelvis_joint: PelvisJoint = "planar") -> mujoco.MjModel:

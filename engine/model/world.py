@@ -10,6 +10,7 @@ in one numpy operation instead of one call per environment.
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
 
@@ -19,17 +20,17 @@ import numpy as np
 from engine.model.compiled import PelvisJoint, model_path
 
 
-@cache
-def _compiled_world(n: int, pelvis_joint: PelvisJoint) -> mujoco.MjModel:
-    path = str(model_path(pelvis_joint))
-    world = mujoco.MjSpec.from_file(path)
-    # Keep the options, defaults and floor; delete in this order (a body takes its sites with it).
-    for elements in ("bodies", "sensors", "actuators", "tendons", "keys"):
-        source = world.worldbody.bodies if elements == "bodies" else getattr(world, elements)
+def compile_world(n: int, spec: Callable[[], mujoco.MjSpec], elements: tuple[str, ...] = ()) -> mujoco.MjModel:
+    """n copies of the single-copy model that `spec()` makes, attached to one world that keeps the first spec's
+    options, defaults and floor (its bodies, sensors, actuators, tendons, keys and `elements` deleted)."""
+    world = spec()
+    # Delete in this order (a body takes its sites with it).
+    for kind in ("bodies", "sensors", "actuators", "tendons", "keys", *elements):
+        source = world.worldbody.bodies if kind == "bodies" else getattr(world, kind)
         for element in list(source):
             world.delete(element)
     for i in range(n):
-        copy_spec = mujoco.MjSpec.from_file(path)
+        copy_spec = spec()
         copy_spec.delete(copy_spec.geom("floor"))
         copy_spec.delete(copy_spec.key("upright"))
         world.attach(copy_spec, prefix=f"b{i}/", frame=world.worldbody.add_frame())
@@ -37,6 +38,12 @@ def _compiled_world(n: int, pelvis_joint: PelvisJoint) -> mujoco.MjModel:
     # One copy going non-finite must not make MuJoCo reset every copy; the environment ends that one.
     m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
     return m
+
+
+@cache
+def _compiled_world(n: int, pelvis_joint: PelvisJoint) -> mujoco.MjModel:
+    path = str(model_path(pelvis_joint))
+    return compile_world(n, lambda: mujoco.MjSpec.from_file(path))
 
 
 def load_world(n: int, pelvis_joint: PelvisJoint = "planar") -> mujoco.MjModel:

@@ -3,8 +3,9 @@ job processes are killed (SIGKILL) several times and another process holds the d
 while 50 clients write and read. Afterwards every job has ended once, with the result a quiet run gives, no
 region is stored twice, no request was a 500, and serve has its workers back and says ok.
 
-Small jobs (baseline controller, a few trials) and a 3 s lease keep it to a few minutes of wall time on an idle
-2-core machine; the 40 s lock is most of it."""
+Jobs long enough to outlast the kills and the lock (evaluations of method 1, most of whose trials run their full 10 s;
+on an idle 2-core machine the baseline's 2-trial jobs all finished before the lock began) and a 3 s lease keep
+it to a few minutes of wall time."""
 
 from __future__ import annotations
 
@@ -39,6 +40,7 @@ CHAOS_ENV = {
     "OMP_NUM_THREADS": "1",
 }
 EVALUATE_SEEDS = (0, 1, 2)  # each twice: the two results must be equal
+EVALUATE_TRIALS = 40  # method 1 evaluations long enough to outlast the kills and the lock
 TERMINAL = ("succeeded", "failed", "cancelled")
 
 
@@ -92,12 +94,26 @@ def wait_until(condition, timeout: float, what: str, step: float = 0.2):
     raise AssertionError(f"timed out waiting for {what}")
 
 
+def job_processes(worker_pid: int) -> list[int]:
+    """The worker's job processes: its spawned children but multiprocessing's resource tracker (a child of its
+    own, up between jobs, which a kill would miss the job by)."""
+    found = []
+    for child in children_of(worker_pid):
+        try:
+            command = Path(f"/proc/{child}/cmdline").read_bytes()
+        except OSError:
+            continue
+        if b"resource_tracker" not in command:
+            found.append(child)
+    return found
+
+
 def busy_worker_pid(serve: Serve, timeout: float = 300) -> tuple[int, int]:
     """(worker pid, job id) of a worker that runs a job whose process is up."""
 
     def find():
         for w in serve.workers():
-            if w.job_id is not None and alive(w.pid) and children_of(w.pid):
+            if w.job_id is not None and alive(w.pid) and job_processes(w.pid):
                 return w.pid, w.job_id
         return None
 
@@ -150,7 +166,7 @@ def test_kills_and_a_long_write_lock_lose_no_job(tmp_path):
         submitted = []
         for seed in EVALUATE_SEEDS:
             for copy in range(2):
-                body = {"kind": "evaluate", "controller": "baseline", "trials": 2, "seed": seed}
+                body = {"kind": "evaluate", "controller": "method1", "trials": EVALUATE_TRIALS, "seed": seed}
                 submitted.append(api.post("/api/v1/jobs", json=body, headers={"Idempotency-Key": f"e{seed}-{copy}"}))
         for copy in range(2):
             body = {"kind": "region", "subject_id": subject["id"], "controller": "baseline", "trials": 10}
@@ -170,7 +186,7 @@ def test_kills_and_a_long_write_lock_lose_no_job(tmp_path):
             )
             pid, job_id = busy_worker_pid(serve)
             before = job_attempts(serve, job_id)
-            for child in children_of(pid):
+            for child in job_processes(pid):
                 os.kill(child, signal.SIGKILL)
             kills["job process"] += 1
             assert alive(pid), "the worker outlives its job process"
@@ -205,7 +221,7 @@ def test_kills_and_a_long_write_lock_lose_no_job(tmp_path):
         assert sorted(evaluations) == list(EVALUATE_SEEDS)
         for seed, pair in evaluations.items():
             assert len(pair) == 2 and pair[0] == pair[1], seed  # the same result a quiet run gives
-            assert pair[0]["trials"] == 2 and pair[0]["seed"] == seed
+            assert pair[0]["trials"] == EVALUATE_TRIALS and pair[0]["seed"] == seed
         with serve.db.read() as session:  # the shipped reference imported at start has no job
             regions = list(session.scalars(select(Region).where(Region.job_id.is_not(None))))
         region_jobs = [j for j in jobs if j.kind == "region"]

@@ -169,6 +169,9 @@ def test_region_job_survives_a_killed_worker_and_its_region_serves_margins(servi
     assert summary["area_pct_of_reference"] > 0 and summary["reading"] and summary["note"] == ""
 
 
+PROGRESS_TRIALS = 48
+
+
 @pytest.mark.parametrize(("kind", "sim_workers"), [("region", 1), ("region", 2), ("evaluate", 1)])
 def test_progress_moves_while_a_job_runs_whatever_its_simulation_processes(service, kind, sim_workers):
     """Trials finished and an ETA while it runs, with one simulation process (in the job's own) or several
@@ -177,7 +180,8 @@ def test_progress_moves_while_a_job_runs_whatever_its_simulation_processes(servi
     if not any(p.poll() is None for p in workers.processes):
         workers.start()
     subject = client.post("/api/v1/subjects", json={"label": f"P-{kind}-{sim_workers}"}).json()
-    body = {"kind": kind, "subject_id": subject["id"], "trials": 16, "sim_workers": sim_workers, "seed": 7}
+    # 48 trials: with 16 an idle machine's pool once ended every trial between two heartbeats.
+    body = {"kind": kind, "subject_id": subject["id"], "trials": PROGRESS_TRIALS, "sim_workers": sim_workers, "seed": 7}
     job_id = client.post("/api/v1/jobs", json=body).json()["id"]
     seen: list = []
     done = wait_for(client, job_id, lambda j: j["status"] in ("succeeded", "failed", "cancelled"), 600, seen)
@@ -189,8 +193,8 @@ def test_progress_moves_while_a_job_runs_whatever_its_simulation_processes(servi
     assert between, running
     assert [p for p, _, _ in running] == sorted(p for p, _, _ in running)
     assert any(eta is not None and eta > 0 for _, _, eta in running), running
-    counted = [int(m.split("/")[0]) for _, m, _ in running if m and m.endswith("/16 trials")]
-    assert counted and 0 < min(counted) < 16, running  # trials finished, said as they finish
+    counted = [int(m.split("/")[0]) for _, m, _ in running if m and m.endswith(f"/{PROGRESS_TRIALS} trials")]
+    assert counted and 0 < min(counted) < PROGRESS_TRIALS, running  # trials finished, said as they finish
 
 
 def test_cancel_a_running_job(service):

@@ -83,8 +83,3 @@ def regions_figure(
         legend={"font": {"size": 10}},
     )
     return fig
-
-
-def figure_html(fig: go.Figure, div_id: str) -> str:
-    """The figure as a div plus its script; plotly.js itself is loaded once in the page head."""
-    return fig.to_html(full_html=False, include_plotlyjs=False, div_id=div_id, config={"displaylogo": False})

@@ -7,13 +7,10 @@ Plain HTML forms, and a few lines of vanilla JS that poll /api/v1/jobs with the 
 from __future__ import annotations
 
 import json
-from functools import lru_cache
 from itertools import islice
 from pathlib import Path
 from typing import Annotated, Any
 
-import plotly
-import plotly.offline
 from fastapi import APIRouter, Form, Request, UploadFile
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
@@ -47,8 +44,9 @@ from app.services.controllers import all_controllers, subject_default
 from app.services.recordings import margins_input, store
 from app.services.subjects import own_subject, subjects_page
 from app.web import figures
+from engine.pages.document import PLOTLY_ASSET, figure_div, plotly_js
 
-PLOTLY_JS_ROUTE = f"/static/plotly-{plotly.__version__}.min.js"
+PLOTLY_JS_ROUTE = f"/static/{PLOTLY_ASSET}"
 SHOWN_STATES = 200  # rows of a margins answer shown in its table (the plot shows them all)
 RECENT_JOBS = 10
 OMEGA_WITHOUT_REGIONS = 3.0  # draws the LIP limits of a subject that has no region (and no reference) yet
@@ -78,11 +76,6 @@ def not_found_page(request: Request, error: NotFoundError) -> HTMLResponse:
 
 def to_login() -> RedirectResponse:
     return RedirectResponse("/", status_code=303)
-
-
-@lru_cache(maxsize=1)
-def plotly_js() -> str:
-    return plotly.offline.get_plotlyjs()
 
 
 @router.get(PLOTLY_JS_ROUTE)
@@ -187,7 +180,7 @@ def _subject_context(session: Session, clinic: Clinic, subject_id: int, margins:
         "visit_count": len(subject.profiles),
         "recordings": store.list_recordings(session, clinic.id, subject.id, RECENT_RECORDINGS, 0, False)[0],
         "adaptive_ranges": ADAPTIVE_RANGES,
-        "plot": figures.figure_html(figure, "region-plot"),
+        "plot": figure_div(figure, "region-plot"),
         "regions": [views.summary(r) for r in regions],
         "summaries": {r.id: views.region_summary(session, r) for r in regions},
         "reference_id": reference.id if reference else None,
@@ -296,7 +289,7 @@ def compare_page(request: Request, db: DbDep, clinic: LoggedInClinicDep, a: IdQu
             pair = [views.visible_region(session, clinic.id, a), views.visible_region(session, clinic.id, b)]
             comparison = views.compare(*pair)
             figure = figures.regions_figure(pair, None, views.omega_of(pair[0]), f"Region #{a} and #{b}")
-            plot = figures.figure_html(figure, "compare-plot")
+            plot = figure_div(figure, "compare-plot")
             details = [{"id": region.id, "figures": region.figures} for region in pair]
     except NotFoundError as e:
         return not_found_page(request, e)

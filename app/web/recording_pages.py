@@ -15,8 +15,9 @@ from app.services import regions as views
 from app.services.recordings import importing, store
 from app.services.recordings.form import SUBJECT_FIELDS
 from app.services.subjects import own_subject
-from app.web import figures, time_figures
+from app.web import time_figures
 from app.web.pages import not_found_page, render, subject_page, to_login
+from engine.pages.document import figure_div
 from engine.recordings.trace import METHODS
 
 router = APIRouter(include_in_schema=False)
@@ -91,7 +92,7 @@ def recording_page(
         subject={"id": subject_id, "label": label},
         recording=detail,
         visit=visit,
-        plot=figures.figure_html(figure, "margins-plot"),
+        plot=figure_div(figure, "margins-plot"),
         region_ids=choices,
         region_id=chosen,
         reference_id=reference.id if reference else None,

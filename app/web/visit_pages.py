@@ -17,6 +17,7 @@ from app.services.subjects import own_subject
 from app.web import figures, time_figures
 from app.web.pages import not_found_page, render, to_login
 from app.web.report_pdf import report_pdf
+from engine.pages.document import figure_div
 
 router = APIRouter(include_in_schema=False)
 
@@ -44,7 +45,7 @@ def visits_page(request: Request, subject_id: int, db: DbDep, clinic: LoggedInCl
         "visits.html",
         subject=public,
         visits=list(reversed(rows)),
-        timeline=figures.figure_html(plot, "timeline-plot") if plot else "",
+        timeline=figure_div(plot, "timeline-plot") if plot else "",
         points=points,
         query_region_ids=region_ids + ([reference_id] if reference_id else []),
         reference_id=reference_id,
@@ -82,7 +83,7 @@ def report_page(request: Request, subject_id: int, version: int, db: DbDep, clin
                 )
                 title = f"Visit v{version}: region #{region.id} over the healthy reference"
                 figure = figures.regions_figure([region], reference, views.omega_of(region), title)
-                plot = figures.figure_html(figure, "report-plot")
+                plot = figure_div(figure, "report-plot")
     except NotFoundError as e:
         return not_found_page(request, e)
     rows = report_data.summary_rows(report["summary"]) if report["summary"] and report["summary"].text else []

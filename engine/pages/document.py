@@ -8,6 +8,7 @@ its own route.
 from __future__ import annotations
 
 import html
+from functools import cache
 from pathlib import Path
 
 import plotly
@@ -21,8 +22,9 @@ PAGE_STYLE = (
 )
 
 
+@cache
 def plotly_js() -> str:
-    """The plotly.js bundle shipped inside the plotly package (no network)."""
+    """The plotly.js bundle shipped inside the plotly package (no network), read once per process."""
     return plotly.offline.get_plotlyjs()
 
 
@@ -37,9 +39,9 @@ def write_plotly_asset(directory: Path) -> Path:
     return path
 
 
-def figure_div(figure: go.Figure) -> str:
-    """The figure as a <div> and its script, without plotly.js."""
-    return figure.to_html(full_html=False, include_plotlyjs=False, config={"displaylogo": False})
+def figure_div(figure: go.Figure, div_id: str | None = None) -> str:
+    """The figure as a <div> (of this id, when given) and its script, without plotly.js."""
+    return figure.to_html(full_html=False, include_plotlyjs=False, div_id=div_id, config={"displaylogo": False})
 
 
 def html_document(title: str, body: str, plotly_src: str = PLOTLY_ASSET) -> str:

@@ -4,9 +4,11 @@ Unicode first (a lone surrogate in a JSON string must not crash the answer)."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
+import re
 from typing import Any, get_args
 
 from fastapi import Request
@@ -56,6 +58,20 @@ FIELD_RANGES = (
 
 log = logging.getLogger("balance.api")
 DB_BUSY_RETRY_S = 5
+MAX_REPORTED_ERRORS = 10
+"""Validation errors shown in a 422 (the rest are counted): a body of a million bad keys gets a short answer."""
+MAX_MESSAGE_CHARS = 500
+MAX_ECHOED_CHARS = 200
+LONG_NUMBER = re.compile(r"-?\d{13,}(?:\.\d*)?(?:[eE][+-]?\d+)?|-?\d+\.\d{13,}(?:[eE][+-]?\d+)?")
+"""A number of 13 or more digits in a message: shown to 4 significant digits (1e300 N printed with '.1f' has
+301)."""
+LARGEST_ECHOED_INT = 10**15
+
+
+def rounded_text(text: str, limit: int = MAX_MESSAGE_CHARS) -> str:
+    """A message with its long numbers rounded, cut to `limit` characters."""
+    text = LONG_NUMBER.sub(lambda m: f"{float(m.group()):.4g}", text)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def valid_text(value: Any) -> Any:
@@ -103,27 +119,48 @@ def describe(error: dict) -> dict:
     message = f"{field}: {error.get('msg', 'invalid')}"
     if allowed:
         message += f" (allowed: {allowed})"
-    out: dict[str, Any] = {"loc": loc, "field": field, "msg": message, "type": error.get("type")}
+    out: dict[str, Any] = {"loc": loc, "field": field, "msg": rounded_text(message), "type": error.get("type")}
     if allowed:
         out["allowed"] = allowed
-    value = error.get("input")
-    if isinstance(value, float) and not math.isfinite(value):
-        out["input"] = str(value)
-    elif isinstance(value, int | float | bool) or (isinstance(value, str) and len(value) <= 200):
-        out["input"] = value
+    echoed = _echoed(error.get("input"))
+    if echoed is not None:
+        out["input"] = echoed
     return out
 
 
+def _echoed(value: Any) -> Any:
+    """What of a field's input a 422 shows: numbers (non-finite and huge ones as short text), short strings."""
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, float):
+        return value if math.isfinite(value) else str(value)
+    if isinstance(value, int):
+        if abs(value) < LARGEST_ECHOED_INT:
+            return value
+        return f"{float(value):.4g}" if value.bit_length() < 1000 else None
+    if isinstance(value, str) and len(value) <= MAX_ECHOED_CHARS:
+        return value
+    return None
+
+
+def _more_errors(count: int) -> dict:
+    return {"loc": ["body"], "field": "body", "msg": f"body: {count} more errors not shown", "type": "too_many_errors"}
+
+
 async def validation_exception_handler(request: Request, exc: RequestValidationError) -> JSONResponse:
-    detail = [describe(valid_text(e)) for e in exc.errors()]
+    """The first MAX_REPORTED_ERRORS errors, each naming its field, and how many more there were."""
+    errors = exc.errors()
+    detail = [describe(valid_text(e)) for e in errors[:MAX_REPORTED_ERRORS]]
+    if len(errors) > MAX_REPORTED_ERRORS:
+        detail.append(_more_errors(len(errors) - MAX_REPORTED_ERRORS))
     return JSONResponse(status_code=422, content=valid_text(jsonable_encoder({"detail": detail})))
 
 
 def _input_detail(exc: InputError) -> dict:
     loc = ["body", *exc.field.split(".")]
-    detail = {"loc": loc, "field": exc.field, "msg": str(exc), "type": "value_error"}
+    detail = {"loc": loc, "field": exc.field, "msg": rounded_text(str(exc)), "type": "value_error"}
     if exc.allowed:
-        detail["allowed"] = exc.allowed
+        detail["allowed"] = rounded_text(exc.allowed)
     return valid_text(detail)
 
 
@@ -170,22 +207,39 @@ async def not_found_handler(request: Request, exc: NotFoundError) -> JSONRespons
     return JSONResponse(status_code=404, content={"detail": str(exc)})
 
 
+UPLOAD_ROUTES = re.compile(
+    r"^(?:/api/v1/regions/[^/]+/margins(?:\.csv)?|/api/v1/subjects/[^/]+/recordings"
+    r"|/subjects/[^/]+/recordings|/subjects/[^/]+/query)$"
+)
+"""The routes that take files (recordings, margin tables) and long state lists: up to max_body_bytes. Every
+other route takes JSON or a short form: up to max_json_body_bytes."""
+
+
 class BodySizeLimit:
-    """ASGI middleware: bodies over max_bytes get 422 before any endpoint runs."""
+    """ASGI middleware: a body over its route's limit gets a 422 before any endpoint runs, from its
+    Content-Length or, when streamed, as soon as the bytes received pass it (the rest is never read)."""
 
-    def __init__(self, app, max_bytes: int):
+    def __init__(self, app, max_bytes: int, max_json_bytes: int | None = None):
         self.app, self.max_bytes = app, max_bytes
+        self.max_json_bytes = min(max_bytes, max_json_bytes) if max_json_bytes else max_bytes
 
-    def _response(self, size: int | str) -> tuple[dict, dict]:
+    def limit(self, path: str) -> tuple[int, str]:
+        """(bytes, the setting that sets them) for a request path."""
+        if UPLOAD_ROUTES.match(path) or self.max_json_bytes == self.max_bytes:
+            return self.max_bytes, "max_body_bytes"
+        return self.max_json_bytes, "max_json_body_bytes"
+
+    @staticmethod
+    def _response(size: int | str, limit: int, setting: str) -> tuple[dict, dict]:
         body = json.dumps(
             {
                 "detail": [
                     {
                         "loc": ["body"],
                         "field": "body",
-                        "msg": f"request body of {size} bytes exceeds max_body_bytes={self.max_bytes}",
+                        "msg": f"request body of {size} bytes exceeds {setting}={limit}",
                         "type": "body_too_large",
-                        "allowed": f"[0, {self.max_bytes}] bytes",
+                        "allowed": f"[0, {limit}] bytes",
                     }
                 ]
             }
@@ -200,37 +254,50 @@ class BodySizeLimit:
     async def __call__(self, scope, receive, send):
         if scope["type"] != "http":
             return await self.app(scope, receive, send)
+        limit, setting = self.limit(scope.get("path", ""))
         length = dict(scope.get("headers") or []).get(b"content-length")
-        if length is not None and length.isdigit() and int(length) > self.max_bytes:
-            start, body = self._response(int(length))
+        if length is not None and length.isdigit() and int(length) > limit:
+            start, body = self._response(int(length), limit, setting)
             await send(start)
             await send(body)
             return None
         received = 0
-        started = False
+        exceeded = False
+        answered = False
+
+        async def refuse() -> None:
+            nonlocal answered
+            if not answered:
+                answered = True
+                start, body = self._response(f"more than {limit}", limit, setting)
+                await send(start)
+                await send(body)
 
         async def counting_receive():
-            nonlocal received
+            nonlocal received, exceeded
             message = await receive()
             if message["type"] == "http.request":
                 received += len(message.get("body", b""))
-                if received > self.max_bytes:
+                if received > limit:
+                    exceeded = True
                     raise _TooLarge()
             return message
 
-        async def tracking_send(message):
-            nonlocal started
+        async def guarded_send(message):
+            # An endpoint that caught the error (FastAPI turns any failure reading a body into a 400) answers
+            # with its own response: the 422 goes instead.
+            nonlocal answered
+            if exceeded:
+                await refuse()
+                return
             if message["type"] == "http.response.start":
-                started = True
+                answered = True
             await send(message)
 
-        try:
-            await self.app(scope, counting_receive, tracking_send)
-        except _TooLarge:
-            if not started:
-                start, body = self._response(f"more than {self.max_bytes}")
-                await send(start)
-                await send(body)
+        with contextlib.suppress(_TooLarge):  # answered below
+            await self.app(scope, counting_receive, guarded_send)
+        if exceeded:
+            await refuse()
 
 
 class _TooLarge(Exception):  # noqa: N818

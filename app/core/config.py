@@ -29,6 +29,20 @@ class Settings(BaseSettings):
     sim_workers: int = Field(1, ge=1, le=64, description="simulation processes per job (default for job params)")
     max_states_per_request: int = Field(100_000, ge=1, le=10_000_000)
     max_body_bytes: int = Field(16 * 1024 * 1024, ge=1024, description="larger request bodies are rejected (422)")
+    max_json_body_bytes: int = Field(
+        256 * 1024,
+        ge=1024,
+        description="larger request bodies are rejected (422) on every route but the uploads (recordings, margins), "
+        "which take up to max_body_bytes",
+    )
+    parser_processes: int = Field(2, ge=1, le=64, description="child processes that read uploaded files")
+    parser_memory_mb: int = Field(
+        1024, ge=64, le=1 << 20, description="memory a file reader may take beyond its imports (MiB); more: 422"
+    )
+    parser_cpu_seconds: int = Field(15, ge=1, le=3600, description="CPU time reading one file may take; more: 422")
+    parser_timeout_seconds: float = Field(
+        20.0, gt=0, le=3600, description="wall-clock time reading one file may take; more: 422"
+    )
     lease_seconds: float = Field(30.0, gt=0, description="a running job whose worker is silent this long is reaped")
     heartbeat_seconds: float = Field(1.0, gt=0, description="how often a worker writes progress and renews its lease")
     poll_seconds: float = Field(0.5, gt=0, description="how often an idle worker looks for queued jobs")
@@ -43,6 +57,30 @@ class Settings(BaseSettings):
         30.0, gt=0, le=600, description="longest pause of a worker between retries while the database fails"
     )
     session_seconds: int = Field(12 * 3600, ge=60, le=30 * 86400, description="a dashboard login lasts this long")
+    end_older_sessions: bool = Field(
+        True, description="a dashboard login ends the user's older sessions (false: each lasts its own time)"
+    )
+    auth_max_failures: int = Field(
+        10,
+        ge=1,
+        le=100_000,
+        description="failed authentications (API keys, logins) per client address, and per key prefix, within "
+        "auth_failure_window_seconds; beyond them, 429 with Retry-After",
+    )
+    auth_failure_window_seconds: float = Field(60.0, gt=0, le=86_400, description="the window of auth_max_failures (s)")
+    job_stall_seconds: float = Field(
+        900.0,
+        ge=0,
+        le=7 * 86_400,
+        description="a running job that reports no progress this long is killed and re-queued (an attempt); 0: never",
+    )
+    worker_stall_seconds: float = Field(
+        120.0,
+        ge=0,
+        le=86_400,
+        description="a worker of `balance serve` silent this long while the database takes writes is killed and "
+        "replaced (its job re-queued); 0: never. Keep it above db_retry_max_seconds",
+    )
     # Per-clinic quotas: a job beyond them is a 422 naming the field and the allowed range (the queue one: 429).
     max_active_jobs: int = Field(
         20, ge=1, le=100_000, description="queued and running jobs a clinic may have at once (more: 429)"
@@ -73,6 +111,17 @@ class Settings(BaseSettings):
     )
     host: str = "127.0.0.1"
     port: int = Field(8000, ge=1, le=65535)
+    report_clinic_name: str | None = Field(
+        None, max_length=200, description="the clinic's name at the head of its reports (default: its account's name)"
+    )
+    report_clinic_address: str | None = Field(
+        None, max_length=1000, description="the clinic's address on its reports; lines separated by ';' or newlines"
+    )
+    report_font_dirs: str | None = Field(
+        None,
+        description="extra folders (separated by ':') searched first for the reports' Unicode fonts (DejaVu Sans, "
+        "WenQuanYi Micro Hei or Noto Sans CJK)",
+    )
     ray_address: str | None = Field(
         None,
         description="run the trials of region and evaluate jobs, and the rollouts of train jobs, on this Ray "

@@ -10,6 +10,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 
 from app.api.deps import DbDep, LoggedInClinicDep, SettingsDep
+from app.api.errors import rounded_text
 from app.core.errors import InputError, NotFoundError
 from app.services import regions as views
 from app.services.recordings import importing, store
@@ -37,7 +38,7 @@ async def import_recording(
         upload = importing.uploaded_file(form)
         content = await upload.read()
         prepared = await run_in_threadpool(
-            importing.prepare, form, upload.filename or "", content, settings.max_states_per_request
+            importing.prepare, form, upload.filename or "", content, settings.max_states_per_request, settings
         )
 
         def save() -> int:
@@ -48,6 +49,7 @@ async def import_recording(
         recording_id = await run_in_threadpool(save)
     except InputError as e:
         message = f"recording not imported: {e.field}: {e.message}" + (f"; allowed {e.allowed}" if e.allowed else "")
+        message = rounded_text(message)
         return subject_page(request, db, clinic, subject_id, error=message, recording_input=kept, status_code=422)
     except NotFoundError as e:
         return not_found_page(request, e)

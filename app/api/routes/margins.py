@@ -2,26 +2,25 @@
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import orjson
 from fastapi import APIRouter, Request
 from fastapi.concurrency import run_in_threadpool
-from fastapi.exceptions import RequestValidationError
 from fastapi.responses import PlainTextResponse, Response
-from pydantic import ValidationError
 
 from app.api.deps import ClinicDep, DbDep, IdPath, LookupsDep, SettingsDep
+from app.core.config import Settings
 from app.core.db import Database
 from app.core.errors import InputError
 from app.core.lookups import LookupCache
 from app.formats.margins_csv import COLUMNS, margins_csv
-from app.models.schemas import MarginsRequest, MarginsResponse
+from app.models.schemas import MarginsResponse
 from app.models.tables import Region
 from app.services import regions as views
 from app.services.recordings import margins_input
 from app.services.recordings.form import method_from_form, subject_from_form, subject_properties
+from engine.recordings.trace import METHODS
+from engine.region.margins import RegionMargin
 
 router = APIRouter(prefix="/regions", tags=["margins"])
 
@@ -55,7 +54,10 @@ REQUEST_BODY = {
 }
 
 
-async def _parse(request: Request, max_states: int):
+async def _parse(request: Request, settings: Settings) -> tuple[np.ndarray, np.ndarray | None]:
+    """(states, time or None) of any of the accepted bodies; files are read in a parser process, and nothing
+    of the body's size is done on the event loop."""
+    max_states = settings.max_states_per_request
     content_type = request.headers.get("content-type", "").split(";")[0].strip().lower()
     if content_type == "multipart/form-data":
         form = await request.form(max_files=1, max_fields=8)
@@ -64,26 +66,24 @@ async def _parse(request: Request, max_states: int):
             raise InputError("file", "upload a CSV or BDS file in the form field 'file'")
         text = (await upload.read()).decode("utf-8-sig", errors="replace")
         subject = subject_from_form(form, required=False)
-        return margins_input.from_csv(text, max_states, subject, method_from_form(form))
+        method = method_from_form(form)
+        return await run_in_threadpool(margins_input.from_csv, text, max_states, subject, method, settings)
+    body = await request.body()
     if content_type in ("text/csv", "text/plain"):
-        return margins_input.from_csv((await request.body()).decode("utf-8-sig", errors="replace"), max_states)
-    try:
-        raw = json.loads(await request.body())  # stdlib json: reads NaN, so the validator can name the field
-    except RecursionError:
-        raise InputError("body", "JSON nested too deeply", "at most a few hundred levels") from None
-    except ValueError as e:
-        raise InputError("body", f"invalid JSON ({str(e)[:200]})") from None
-    if isinstance(raw, dict):
-        states, trajectory = raw.get("states"), raw.get("trajectory")
-        if isinstance(states, list):
-            margins_input.check_count(len(states), max_states, "states")
-        if isinstance(trajectory, dict) and isinstance(trajectory.get("time"), list):
-            margins_input.check_count(len(trajectory["time"]), max_states, "trajectory")
-    try:
-        body = MarginsRequest.model_validate(raw)
-    except ValidationError as e:
-        raise RequestValidationError([{**err, "loc": ("body", *err["loc"])} for err in e.errors()]) from None
-    return margins_input.from_request(body)
+        text = body.decode("utf-8-sig", errors="replace")
+        return await run_in_threadpool(margins_input.from_csv, text, max_states, None, METHODS[0], settings)
+    if len(body) <= margins_input.INLINE_JSON_BYTES:
+        return margins_input.from_json(body, max_states, settings)
+    return await run_in_threadpool(margins_input.from_json, body, max_states, settings)
+
+
+def _margin(region: Region) -> RegionMargin:
+    """The region's margin; a region whose BR is empty has no finite margin (every state is infinitely far
+    outside it), so it is refused rather than answered with infinities."""
+    margin = views.margin_cache.get(region)
+    if margin.region_normalised.is_empty:
+        raise InputError("region_id", f"region #{region.id} has an empty BR: no margin is defined against it")
+    return margin
 
 
 @router.post("/{region_id}/margins", response_model=MarginsResponse, openapi_extra={"requestBody": REQUEST_BODY})
@@ -95,7 +95,7 @@ async def region_margins(
 
     Per state: recoverable, margin_m (signed distance to the BR in the (x, v/omega) plane, + inside), xcom_m,
     mos_toe_m, mos_heel_m, inside_lip; for a trajectory also its summary."""
-    states, time = await _parse(request, settings.max_states_per_request)
+    states, time = await _parse(request, settings)
     region = await _region(db, lookups, clinic.id, region_id)
     if len(states) <= INLINE_STATES and views.margin_cache.ready(region):
         return Response(_answer(region, states, time), media_type="application/json")
@@ -113,9 +113,9 @@ async def region_margins_csv(
 ) -> PlainTextResponse:
     """The margins of the same inputs as CSV, one row per state: time_s (for a trajectory), com_x_m, com_v_m_s,
     recoverable (1/0), margin_m, xcom_m, mos_toe_m, mos_heel_m, inside_lip (1/0). It can be sent back as is."""
-    states, time = await _parse(request, settings.max_states_per_request)
+    states, time = await _parse(request, settings)
     region = await _region(db, lookups, clinic.id, region_id)
-    text = await run_in_threadpool(lambda: margins_csv(views.margin_cache.get(region), states, time))
+    text = await run_in_threadpool(lambda: margins_csv(_margin(region), states, time))
     return PlainTextResponse(text, media_type="text/csv")
 
 
@@ -139,5 +139,6 @@ def _load_region(db: Database, clinic_id: int, region_id: int) -> Region:
 
 
 def _answer(region: Region, states: np.ndarray, time: np.ndarray | None) -> bytes:
+    _margin(region)
     body = views.margins_body(region, states, time, as_arrays=True)
     return orjson.dumps(body, option=orjson.OPT_SERIALIZE_NUMPY)

@@ -72,7 +72,7 @@ async def upload_recording(
     upload = importing.uploaded_file(form)
     content = await upload.read()
     prepared = await run_in_threadpool(
-        importing.prepare, form, upload.filename or "", content, settings.max_states_per_request
+        importing.prepare, form, upload.filename or "", content, settings.max_states_per_request, settings
     )
 
     def save() -> dict:
@@ -132,6 +132,8 @@ def read_recording_margins_csv(
         row = _recording_or_404(session, clinic.id, subject_id, recording_id)
         region = _region_margin(session, clinic.id, region_id)
         time, states = store.stored_trace(row, method)
+    if region.region_normalised.is_empty:
+        raise InputError("region_id", f"region #{region_id} has an empty BR: no margin is defined against it")
     return PlainTextResponse(margins_csv(region, states, time), media_type="text/csv")
 
 

@@ -4,6 +4,7 @@ numbers, estimate both COM traces, store them with the subject at a visit."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from sqlalchemy.orm import Session
 from starlette.datastructures import FormData, UploadFile
@@ -12,6 +13,7 @@ from app.core.errors import InputError, NotFoundError
 from app.models.tables import Subject
 from app.services.recordings import store
 from app.services.recordings.form import as_422, form_number, form_text, subject_from_form
+from app.services.recordings.plausibility import check_traces
 from app.services.recordings.reading import read_upload, reader_options
 from app.services.subjects import own_subject
 from engine.recordings.platform import PlatformRecording, RecordingError
@@ -39,16 +41,18 @@ def uploaded_file(form: FormData) -> UploadFile:
     return upload
 
 
-def prepare(form: FormData, filename: str, content: bytes, max_rows: int) -> Prepared:
-    """The recording and its COM traces (InputError naming the field for anything wrong); nothing stored."""
+def prepare(form: FormData, filename: str, content: bytes, max_rows: int, settings: Any = None) -> Prepared:
+    """The recording (read in a parser process) and its COM traces (InputError naming the field for anything
+    wrong); nothing stored. Blocks: call it from a worker thread."""
     subject = subject_from_form(form, required=True)
     label = form_text(form, "label", filename or "recording")[:200]
     options = reader_options(form, filename, content)
+    recording = read_upload(content, options, max_rows, subject.mass_kg, settings)
     try:
-        recording = read_upload(content, options, max_rows)
         traces = com_traces(recording, subject)
     except RecordingError as e:
         raise as_422(e) from None
+    check_traces(traces)
     return Prepared(label, content, options, subject, recording, traces)
 
 

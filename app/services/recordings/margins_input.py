@@ -7,46 +7,33 @@ from __future__ import annotations
 
 import math
 import re
+from typing import Any
 
 import numpy as np
+from fastapi.exceptions import RequestValidationError
+from pydantic import ValidationError
 
 from app.core.errors import InputError
 from app.models.schemas import MarginsRequest
+from app.services.recordings import parsing, sandbox
 from app.services.recordings.form import SUBJECT_FIELDS, allowed, as_422
-from engine.recordings import bds
+from app.services.recordings.plausibility import check_traces
+from app.services.recordings.tables import check_table
+from engine.model.constants import GRAVITY
 from engine.recordings.platform import RecordingError
-from engine.recordings.table import SEPARATORS, read_table, separator_of, split
+from engine.recordings.table import SEPARATORS
 from engine.recordings.trace import METHODS, Subject, com_trace
+
+__all__ = ["check_count", "check_table", "from_csv", "from_request", "from_state_lines"]
 
 CSV_COLUMNS = ("time", "com_x", "com_v")
 SIMULATOR_COLUMNS = ("time_s", "com_x_m", "com_v_m_s")  # balance simulate's com.csv
 STATE_SEPARATORS = re.compile(r"\s*[,;]\s*|\s+")  # a comma or semicolon (with any blanks around it), or blanks
-PLAIN_NUMBERS = re.compile(r"^[0-9eE+\-.,;\t ]*$")
-"""What a table's data line may hold: ASCII digits, signs, points, exponents, separators. Python's float()
-also reads "1_0" (as 10) and other scripts' digits; a clinic's table means neither."""
-
-
-def check_table(text: str, field: str = "file") -> None:
-    """A table's header names each column once, and its data lines hold plain numbers (InputError naming the
-    line otherwise); read_table then reads the numbers."""
-    lines = [(n, line) for n, line in enumerate(text.splitlines(), start=1) if line.strip()]
-    if not lines:
-        return
-    try:
-        columns = split(lines[0][1], separator_of(lines[0][1]))
-    except RecordingError as e:
-        raise as_422(e) from None
-    repeated = sorted({c for c in columns if columns.count(c) > 1})
-    if repeated:
-        raise InputError(field, f"the header names column(s) {repeated} more than once", "each column once")
-    for n, line in lines[1:]:
-        if not PLAIN_NUMBERS.match(line) and not _only_non_finite(line):
-            raise InputError(field, f"line {n}: not a plain number (digits, sign, point, exponent)", SEPARATORS)
-
-
-def _only_non_finite(line: str) -> bool:
-    """Lines with nan or inf: read_table names them as non-finite (a clearer message than 'not plain')."""
-    return bool(re.fullmatch(r"[0-9eE+\-.,;\t naNifIty]*", line))
+check_count = parsing.check_count
+INLINE_JSON_BYTES = 256 * 1024
+"""JSON margins bodies up to this size are parsed in the server process (a few milliseconds)."""
+MAX_ERRORS = 20
+"""Validation errors kept of a body (the answer shows fewer: app/api/errors.py)."""
 
 
 def from_request(body: MarginsRequest) -> tuple[np.ndarray, np.ndarray | None]:
@@ -58,28 +45,39 @@ def from_request(body: MarginsRequest) -> tuple[np.ndarray, np.ndarray | None]:
 
 
 def from_csv(
-    text: str, max_rows: int, subject: Subject | None = None, method: str = METHODS[0]
+    text: str, max_rows: int, subject: Subject | None = None, method: str = METHODS[0], settings: Any = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(states (N, 2), time (N,)) of an uploaded table: a COM trajectory, or a BDS recording's COM trace."""
-    check_table(text)
+    """(states (N, 2), time (N,)) of an uploaded table, read in a parser process: a COM trajectory, or a BDS
+    recording's COM trace. Blocks: call it from a worker thread."""
+    mass = subject.mass_kg if subject is not None else None
+    parsed = sandbox.run(settings, "margins_table", text, max_rows, mass, GRAVITY)
+    if parsed[0] == "bds":
+        return _bds_trace(parsed[1], subject, method)
+    return _table_states(*parsed[1:])
+
+
+def _bds_trace(recording, subject: Subject | None, method: str) -> tuple[np.ndarray, np.ndarray]:
+    if subject is None:
+        raise InputError(
+            "mass_kg",
+            "a BDS recording needs the subject: send mass_kg and ankle_ap_m as form fields",
+            allowed(SUBJECT_FIELDS["mass_kg"]),
+        )
     try:
-        columns, values = read_table(text, max_rows)
-        if bds.looks_like_bds(columns):
-            if subject is None:
-                raise InputError(
-                    "mass_kg",
-                    "a BDS recording needs the subject: send mass_kg and ankle_ap_m as form fields",
-                    allowed(SUBJECT_FIELDS["mass_kg"]),
-                )
-            trace = com_trace(bds.from_table(columns, values), subject, method)
-            return trace.states, trace.time_s
+        trace = com_trace(recording, subject, method)
     except RecordingError as e:
         raise as_422(e) from None
+    check_traces({method: trace})
+    return trace.states, trace.time_s
+
+
+def _table_states(columns: list[str], values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     names = next((names for names in (CSV_COLUMNS, SIMULATOR_COLUMNS) if set(names) <= set(columns)), None)
     if names is None:
+        missing = [c for c in CSV_COLUMNS if c not in columns]
         raise InputError(
             "file",
-            f"CSV needs columns {', '.join(CSV_COLUMNS)}; missing {[c for c in CSV_COLUMNS if c not in columns]} "
+            f"CSV needs columns {', '.join(CSV_COLUMNS)}; missing {missing} "
             f"(or columns {', '.join(SIMULATOR_COLUMNS)}, or a BDS recording)",
             f"columns separated by {SEPARATORS}",
         )
@@ -87,6 +85,22 @@ def from_csv(
     if np.any(np.diff(data[:, 0]) < 0):
         raise InputError("file", f"{names[0]} must be non-decreasing")
     return data[:, 1:3], data[:, 0]
+
+
+def from_json(body: bytes, max_states: int, settings: Any = None) -> tuple[np.ndarray, np.ndarray | None]:
+    """(states, time or None) of a JSON margins body: parsed here when small, in a parser process when large
+    (a body of a million keys takes a second to parse); its keys and lengths checked before the validator.
+    Blocks for large bodies: call it from a worker thread."""
+    if len(body) <= INLINE_JSON_BYTES:
+        raw = parsing.read_margins_json(body, max_states)
+    else:
+        raw = sandbox.run(settings, "margins_json", body, max_states)
+    try:
+        request = MarginsRequest.model_validate(raw)
+    except ValidationError as e:
+        errors = [{**err, "loc": ("body", *err["loc"])} for err in e.errors()[:MAX_ERRORS]]
+        raise RequestValidationError(errors) from None
+    return from_request(request)
 
 
 def from_state_lines(text: str, max_states: int) -> np.ndarray:
@@ -107,10 +121,3 @@ def from_state_lines(text: str, max_states: int) -> np.ndarray:
         raise InputError("states", "enter at least one 'x, v' line or upload a CSV")
     check_count(len(rows), max_states, "states")
     return np.asarray(rows, dtype=float)
-
-
-def check_count(count: int, max_states: int, field: str) -> None:
-    if count > max_states:
-        raise InputError(
-            field, f"{count} states exceed max_states_per_request={max_states}", f"[1, {max_states}] states"
-        )

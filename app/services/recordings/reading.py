@@ -1,14 +1,17 @@
-"""An uploaded file and its form fields as a PlatformRecording: which format, and the C3D reader's options."""
+"""An uploaded file and its form fields as a PlatformRecording: which format, the C3D reader's options, and
+the reading itself, in a parser process (sandbox.py) with its plausibility checks (plausibility.py)."""
 
 from __future__ import annotations
+
+from typing import Any
 
 from starlette.datastructures import FormData
 
 from app.core.errors import InputError
+from app.services.recordings import sandbox
 from app.services.recordings.form import form_number, form_text
-from app.services.recordings.margins_input import check_table
-from engine.recordings import bds
-from engine.recordings.c3d import AXES, read_c3d_bytes
+from engine.model.constants import GRAVITY
+from engine.recordings.c3d import AXES
 from engine.recordings.platform import PlatformRecording
 
 FORMATS = ("bds", "c3d")
@@ -24,7 +27,7 @@ def reader_options(form: FormData, filename: str, content: bytes) -> dict:
         is_c3d = filename.lower().endswith(".c3d") or (len(content) > 1 and content[1] == C3D_KEY)
         fmt = "c3d" if is_c3d else "bds"
     if fmt not in FORMATS:
-        raise InputError("format", f"unknown format {fmt!r}", ", ".join(FORMATS))
+        raise InputError("format", f"unknown format {fmt[:40]!r}", ", ".join(FORMATS))
     if fmt == "bds":
         return {"format": fmt}
     platform = form_number(form, "platform", PLATFORM_RANGE, required=False) or 1
@@ -32,17 +35,18 @@ def reader_options(form: FormData, filename: str, content: bytes) -> dict:
         raise InputError("platform", f"{platform:g} is not a whole number", "[1, 64]")
     ap_axis = form_text(form, "ap_axis", "x")
     if ap_axis not in AXES:
-        raise InputError("ap_axis", f"{ap_axis!r} is not a horizontal lab axis", " or ".join(AXES))
+        raise InputError("ap_axis", f"{ap_axis[:40]!r} is not a horizontal lab axis", " or ".join(AXES))
     anterior = form_text(form, "anterior", "1").lstrip("+")
     if anterior not in ("1", "-1"):
-        raise InputError("anterior", f"{anterior!r}", "1 (forward along +ap_axis) or -1")
+        raise InputError("anterior", f"{anterior[:40]!r}", "1 (forward along +ap_axis) or -1")
     return {"format": fmt, "platform": int(platform), "ap_axis": ap_axis, "anterior": int(anterior)}
 
 
-def read_upload(content: bytes, options: dict, max_rows: int) -> PlatformRecording:
-    """The recording in an upload's bytes (RecordingError when it is not one)."""
-    if options["format"] == "c3d":
-        return read_c3d_bytes(content, options["platform"], options["ap_axis"], options["anterior"])
-    text = content.decode("utf-8-sig", errors="replace")
-    check_table(text)
-    return bds.read_bds(text, max_rows)
+def read_upload(
+    content: bytes, options: dict, max_rows: int, mass_kg: float | None = None, settings: Any = None
+) -> PlatformRecording:
+    """The recording in an upload's bytes, read in a parser process (InputError when it is not one, or not a
+    plausible one for a subject of mass_kg). Blocks: call it from a worker thread."""
+    return sandbox.run(
+        settings, "recording", content, options, max_rows, mass_kg, GRAVITY, native=options["format"] == "c3d"
+    )

@@ -93,16 +93,38 @@ def get_recording(session: Session, clinic_id: int, subject_id: int, recording_i
 
 
 def stored_trace(row: Recording, method: str) -> tuple[np.ndarray, np.ndarray]:
-    """(time (N,), states (N, 2)) of a stored trace."""
+    """(time (N,), states (N, 2)) of a stored trace (a null, which a row stored before the plausibility checks
+    may hold, as NaN)."""
     trace = row.traces[method]
-    return np.asarray(trace["time_s"]), np.column_stack([trace["x_m"], trace["v_m_s"]])
+    time = np.asarray(trace["time_s"], dtype=float)
+    return time, np.column_stack([trace["x_m"], trace["v_m_s"]]).astype(float)
+
+
+def finite_margins(region: RegionMargin, states: np.ndarray) -> list[float | None]:
+    """Each state's margin, None where it is not finite (an empty BR, a state stored as null): never an
+    infinity in a page, a report or an API body."""
+    finite = np.isfinite(states).all(axis=1)
+    margin = np.full(len(states), np.nan)
+    if finite.any():
+        margin[finite] = region.signed_distance(states[finite])
+    return [float(m) if np.isfinite(m) else None for m in margin]
+
+
+def finite_summary(region: RegionMargin, time: np.ndarray, states: np.ndarray) -> dict | None:
+    """trajectory_summary, or None where the trace or its margins are not all finite (the method is then left
+    out of the recording's margins rather than shown as -inf)."""
+    if len(time) == 0 or not (np.isfinite(time).all() and np.isfinite(states).all()):
+        return None
+    summary = trajectory_summary(region, time, states)
+    return summary if np.isfinite(summary["min_margin_m"]) else None
 
 
 def summary_body(row: Recording, region_id: int | None, region: RegionMargin | None) -> dict:
     """The recording's summary; with a region, each method's trajectory summary against it."""
     margins = None
     if region is not None:
-        margins = {method: trajectory_summary(region, *stored_trace(row, method)) for method in row.traces}
+        summaries = {method: finite_summary(region, *stored_trace(row, method)) for method in row.traces}
+        margins = {method: summary for method, summary in summaries.items() if summary is not None}
     base = f"/api/v1/subjects/{row.subject_id}/recordings/{row.id}"
     return {
         "id": row.id,
@@ -131,6 +153,6 @@ def detail_body(row: Recording, region_id: int | None, region: RegionMargin | No
     traces = {}
     for method in methods:
         _, states = stored_trace(row, method)
-        margin = region.signed_distance(states) if region is not None else None
+        margin = finite_margins(region, states) if region is not None else None
         traces[method] = {**row.traces[method], "margin_m": margin}
     return {**summary_body(row, region_id, region), "traces": traces}

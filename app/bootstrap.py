@@ -1,4 +1,5 @@
-"""What `balance serve` does before it listens: migrate, register controllers, provide the healthy reference."""
+"""What `balance serve` does before it listens: refuse an empty database in a data directory that has been used,
+migrate, register controllers, provide the healthy reference."""
 
 from __future__ import annotations
 
@@ -6,11 +7,12 @@ import json
 import logging
 from pathlib import Path
 
-from sqlalchemy import select
+from sqlalchemy import inspect, select, text
+from sqlalchemy.exc import SQLAlchemyError
 
 from app.core import migrate
 from app.core.config import DEFAULT_CONTROLLER, Settings
-from app.core.db import Database
+from app.core.db import Database, make_engine, sqlite_path
 from app.jobs import queue
 from app.jobs.schemas import RegionJobParams, RegionSettings
 from app.jobs.submission import region_job_params
@@ -20,6 +22,65 @@ from app.services.controllers import controller_named, register_shipped
 log = logging.getLogger("balance.bootstrap")
 REFERENCE_TRIALS = 10_000
 REFERENCE_IDEMPOTENCY_KEY = f"reference-region-{DEFAULT_CONTROLLER}"
+USED_MARK = ".balance-used"
+"""Written into the data directory once serve has prepared a database there: the directory has been used."""
+FIRST_KEY_FILE = "first-api-key.txt"
+
+
+class EmptyDatabaseError(RuntimeError):
+    """An empty or missing database in a data directory that held a service's data: serve stops."""
+
+
+def database_exists(url: str) -> bool:
+    """An SQLite file that is there and not empty, or another database with the service's tables."""
+    path = sqlite_path(url)
+    if path is not None:
+        return path.is_file() and path.stat().st_size > 0
+    engine = make_engine(url, create=False)
+    try:
+        with engine.connect() as connection:
+            return inspect(connection).has_table("alembic_version")
+    finally:
+        engine.dispose()
+
+
+def database_is_empty(url: str) -> bool:
+    """No database, or one without a single user (a new one: nothing has been stored in it)."""
+    if not database_exists(url):
+        return True
+    engine = make_engine(url, create=False)
+    try:
+        with engine.connect() as connection:
+            if not inspect(connection).has_table("users"):
+                return True
+            return not connection.execute(text("SELECT 1 FROM users LIMIT 1")).first()
+    except SQLAlchemyError:
+        return False  # there, but unreadable: the migrations will say why
+    finally:
+        engine.dispose()
+
+
+def signs_of_use(data_dir: Path) -> list[str]:
+    """What shows that a service kept its data in this directory: its mark, the first key, trained controllers."""
+    signs = [name for name in (USED_MARK, FIRST_KEY_FILE) if (data_dir / name).exists()]
+    controllers = data_dir / "controllers"
+    if controllers.is_dir() and any(controllers.iterdir()):
+        signs.append("controllers/")
+    return signs
+
+
+def refuse_empty_database(settings: Settings) -> None:
+    """Raise EmptyDatabaseError when the database is empty or missing but the data directory has been used:
+    the data went missing, and a new database would make a new admin and lock out every key."""
+    url = settings.resolved_database_url()
+    signs = signs_of_use(Path(settings.data_dir))
+    if signs and database_is_empty(url):
+        where = sqlite_path(url) or "the database"
+        raise EmptyDatabaseError(
+            f"the database {where} is missing or empty, but the data directory {settings.data_dir} has been "
+            f"used ({', '.join(signs)}): restore it (`balance db restore BACKUP`), or start on a new empty "
+            "database with --allow-empty-database"
+        )
 
 
 def import_reference(session, controller: Controller, directory: Path) -> Region:
@@ -99,7 +160,7 @@ def ensure_first_user(db: Database, settings: Settings) -> str:
         if session.scalar(select(User).limit(1)) is not None:
             return "users: existing"
         _, key = create_user(session, FIRST_CLINIC, FIRST_EMAIL, role="admin")
-    path = Path(settings.data_dir) / "first-api-key.txt"
+    path = Path(settings.data_dir) / FIRST_KEY_FILE
     path.parent.mkdir(parents=True, exist_ok=True)
     path.touch(mode=0o600)
     path.chmod(0o600)
@@ -150,8 +211,19 @@ def run_backfill(settings: Settings) -> None:
         log.exception("margin grid back-fill failed")
 
 
-def prepare(settings: Settings) -> list[str]:
+def mark_used(settings: Settings) -> None:
+    path = Path(settings.data_dir) / USED_MARK
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not path.exists():
+        path.write_text(f"a balance service keeps its data here; database {settings.resolved_database_url()}\n")
+
+
+def prepare(settings: Settings, allow_empty_database: bool = False) -> list[str]:
+    """Migrate (creating the database on a new data directory) and provide what the service needs; an empty
+    database in a used data directory is refused (EmptyDatabaseError) unless `allow_empty_database`."""
     url = settings.resolved_database_url()
+    if not allow_empty_database:
+        refuse_empty_database(settings)
     migrate.upgrade(url)
     db = Database(url)
     try:
@@ -165,6 +237,7 @@ def prepare(settings: Settings) -> list[str]:
         ]
     finally:
         db.dispose()
+    mark_used(settings)
     for note in notes:
         log.info(note)
     return notes

@@ -1,14 +1,19 @@
-"""`balance`: the engine's commands plus the service's (serve, worker, db, users, keys, bench api and
-subject-region)."""
+"""`balance`: the engine's commands plus the service's (serve, worker, db, users, keys, bench api,
+subject-region and soak).
+
+Only `balance db upgrade` (and `balance db restore`) and the first `balance serve` on a new data directory make a
+database; every other command needs the one that is there."""
 
 from __future__ import annotations
 
 import argparse
+import fcntl
 import json
 import logging
 import os
 import signal
 import sys
+import threading
 from pathlib import Path
 
 from app.jobs.schemas import ADAPTIVE_JOB_OPTIONS
@@ -28,21 +33,42 @@ def _settings(args: argparse.Namespace):
     return Settings(**overrides)
 
 
+SERVE_LOCK = "serve.lock"
+"""Held (shared) in the data directory by every running `balance serve`; `balance db restore` needs it alone."""
+
+
+def _hold_serve_lock(data_dir: Path):
+    """The open lock file, flock'ed shared until this process ends."""
+    data_dir.mkdir(parents=True, exist_ok=True)
+    handle = (data_dir / SERVE_LOCK).open("a")
+    fcntl.flock(handle, fcntl.LOCK_SH)
+    return handle
+
+
 def cmd_serve(args: argparse.Namespace) -> int:
     import multiprocessing as mp
 
     import uvicorn
 
-    from app.bootstrap import prepare, run_backfill
+    from app.bootstrap import EmptyDatabaseError, prepare, run_backfill
     from app.jobs.supervisor import Supervisor
     from app.main import create_app
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     settings = _settings(args)
-    for note in prepare(settings):
+    lock = _hold_serve_lock(Path(settings.data_dir))
+    try:
+        notes = prepare(settings, allow_empty_database=args.allow_empty_database)
+    except EmptyDatabaseError as e:
+        print(f"balance serve: error: {e}", file=sys.stderr, flush=True)
+        lock.close()
+        return 2
+    for note in notes:
         print(note, flush=True)
     backfill = mp.get_context("spawn").Process(target=run_backfill, args=(settings,), name="balance-grids", daemon=True)
     backfill.start()
+    # Joined as soon as it ends, so that the finished builder does not stay a zombie for the server's lifetime.
+    threading.Thread(target=backfill.join, name="balance-grids-reaper", daemon=True).start()
     supervisor = Supervisor(settings, settings.workers).start()
     print(
         f"{settings.workers} supervised worker process(es); listening on http://{settings.host}:{settings.port}",
@@ -66,6 +92,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
         supervisor.stop()  # SIGTERM: each worker stops its running job (re-queued) and exits
         if backfill.is_alive():
             backfill.terminate()
+        lock.close()
     return status
 
 
@@ -111,13 +138,9 @@ def cmd_db_downgrade(args: argparse.Namespace) -> int:
 
 
 def cmd_users_create(args: argparse.Namespace) -> int:
-    from app.core import migrate
-    from app.core.db import Database
     from app.services.accounts import create_user
 
-    url = _settings(args).resolved_database_url()
-    migrate.upgrade(url)
-    db = Database(url)
+    db = _database(args)
     try:
         with db.write() as session:
             user, key = create_user(session, args.clinic, args.email, args.role)
@@ -134,12 +157,103 @@ def cmd_users_create(args: argparse.Namespace) -> int:
 
 
 def _database(args: argparse.Namespace):
+    """The existing database, migrated to head; a missing one stops the command (no new one is made)."""
+    from app.bootstrap import database_exists
     from app.core import migrate
     from app.core.db import Database
 
     url = _settings(args).resolved_database_url()
+    if not database_exists(url):
+        raise SystemExit(
+            f"balance: error: no database at {_shown(url)}: `balance db upgrade` makes a new one, "
+            "`balance db restore BACKUP` brings back a backup"
+        )
     migrate.upgrade(url)
     return Database(url)
+
+
+def _shown(url: str) -> str:
+    """The URL without its password."""
+    from sqlalchemy.engine import make_url
+
+    return make_url(url).render_as_string(hide_password=True)
+
+
+def _sqlite_file(args: argparse.Namespace, command: str) -> Path:
+    """The SQLite file of the settings; another database stops the command with its own tools' route."""
+    from app.core.db import sqlite_path
+
+    url = _settings(args).resolved_database_url()
+    path = sqlite_path(url)
+    if path is None:
+        raise SystemExit(
+            f"balance db {command}: error: {_shown(url)} is not an SQLite file; back up PostgreSQL with "
+            "pg_dump and restore it with pg_restore (docs/operations.md)"
+        )
+    return path
+
+
+def cmd_db_backup(args: argparse.Namespace) -> int:
+    from app.core.db import backup_sqlite
+
+    source = _sqlite_file(args, "backup")
+    if not source.is_file():
+        raise SystemExit(f"balance db backup: error: no database at {source}")
+    target = Path(args.path)
+    if target.exists() and not args.force:
+        raise SystemExit(f"balance db backup: error: {target} exists (--force overwrites it)")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    pages = backup_sqlite(source, target)
+    print(f"backed up {source} to {target} ({pages} pages, {target.stat().st_size} bytes)")
+    return 0
+
+
+def _server_running(settings, path: Path) -> str | None:
+    """Why the database is in use (a serve holding its lock, a worker heard from lately), or None."""
+    lock_path = Path(settings.data_dir) / SERVE_LOCK
+    if lock_path.exists():
+        with lock_path.open("a") as handle:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return f"`balance serve` is running on {settings.data_dir}"
+            fcntl.flock(handle, fcntl.LOCK_UN)
+    if not path.is_file():
+        return None
+    from app.core.db import Database
+    from app.jobs import queue
+
+    db = Database(settings.resolved_database_url())
+    try:
+        with db.read() as session:
+            workers = queue.live_workers(session, settings.lease_seconds)
+    except Exception:  # an old or broken database: no workers table to ask
+        workers = []
+    finally:
+        db.dispose()
+    if workers:
+        return f"worker {workers[0].id} (pid {workers[0].pid}) was heard from in the last {settings.lease_seconds:g} s"
+    return None
+
+
+def cmd_db_restore(args: argparse.Namespace) -> int:
+    from app.core.db import restore_sqlite, verify_sqlite
+
+    settings = _settings(args)
+    target = _sqlite_file(args, "restore")
+    backup = Path(args.path)
+    if not backup.is_file():
+        raise SystemExit(f"balance db restore: error: no backup at {backup}")
+    busy = _server_running(settings, target)
+    if busy:
+        raise SystemExit(f"balance db restore: error: {busy}; stop it first (the database must not be in use)")
+    try:
+        verify_sqlite(backup)
+    except ValueError as e:
+        raise SystemExit(f"balance db restore: error: {e}") from None
+    pages = restore_sqlite(backup, target)
+    print(f"restored {target} from {backup} ({pages} pages); `balance serve` migrates it if it is older")
+    return 0
 
 
 def cmd_users_revoke(args: argparse.Namespace) -> int:
@@ -205,6 +319,15 @@ def cmd_keys_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_soak(args: argparse.Namespace) -> int:
+    from app.benchmarks.soak import bench_soak
+
+    seconds = args.seconds if args.seconds is not None else args.minutes * 60
+    result = bench_soak(seconds, workers=args.workers, trained_dir=args.trained_dir, progress=not args.json)
+    print(json.dumps(result, indent=2) if args.json else "\n".join(engine_cli.text_lines(result)))
+    return 0 if result["verdict"] == "ok" else 1
+
+
 def cmd_bench_api(args: argparse.Namespace) -> int:
     from app.benchmarks.api import bench_api
 
@@ -257,6 +380,11 @@ def parser() -> argparse.ArgumentParser:
     serve.add_argument("--host", help="default 127.0.0.1 (BALANCE_HOST)")
     serve.add_argument("--port", type=engine_cli.int_range(1, 65535, "--port"))
     serve.add_argument("--workers", type=engine_cli.int_range(0, 64, "--workers"), help="default 1 (BALANCE_WORKERS)")
+    serve.add_argument(
+        "--allow-empty-database",
+        action="store_true",
+        help="start even though the database is missing or empty in a data directory that has been used",
+    )
     _service_options(serve)
     _ray_option(serve)
     serve.set_defaults(fn=cmd_serve)
@@ -276,6 +404,15 @@ def parser() -> argparse.ArgumentParser:
     down.add_argument("--revision", default="base")
     _service_options(down)
     down.set_defaults(fn=cmd_db_downgrade)
+    backup = db.add_parser("backup", help="copy the SQLite database to PATH with the online backup API (live)")
+    backup.add_argument("path", metavar="PATH")
+    backup.add_argument("--force", action="store_true", help="overwrite PATH")
+    _service_options(backup)
+    backup.set_defaults(fn=cmd_db_backup)
+    restore = db.add_parser("restore", help="replace the SQLite database with a backup (no server may be running)")
+    restore.add_argument("path", metavar="PATH")
+    _service_options(restore)
+    restore.set_defaults(fn=cmd_db_restore)
 
     users = sub.add_parser("users", help="clinic users").add_subparsers(dest="users_command", required=True)
     create = users.add_parser("create", help="add a user (and the clinic if new); prints a new API key once")
@@ -329,6 +466,17 @@ def parser() -> argparse.ArgumentParser:
     bsr.add_argument("--trained-dir", type=Path, help="shipped controllers (default ./trained, BALANCE_TRAINED_DIR)")
     bsr.add_argument("--json", action="store_true")
     bsr.set_defaults(fn=cmd_bench_subject_region)
+
+    soak = cli.bench.add_parser(
+        "soak", help="mixed traffic, jobs, kills and a held lock against `balance serve`; 5xx, lost jobs, memory"
+    )
+    length = soak.add_mutually_exclusive_group()
+    length.add_argument("--minutes", type=float, default=30.0, help="how long the traffic lasts (default 30)")
+    length.add_argument("--seconds", type=float, help="the same in seconds (short runs)")
+    soak.add_argument("--workers", type=engine_cli.int_range(1, 8, "--workers"), default=2)
+    soak.add_argument("--trained-dir", type=Path, help="shipped controllers (default ./trained, BALANCE_TRAINED_DIR)")
+    soak.add_argument("--json", action="store_true")
+    soak.set_defaults(fn=cmd_bench_soak)
     return p
 
 

@@ -138,6 +138,14 @@ class LocalJobHandle:
     def request_cancel(self) -> None:
         self._cancel.set()
 
+    def kill(self) -> None:
+        """SIGKILL at once (a stopped process holds SIGTERM until it is continued); its simulation processes
+        end with it (PDEATHSIG)."""
+        self._terminated = True
+        if self.process.is_alive():
+            self.process.kill()
+        self.process.join(timeout=10)
+
     def terminate(self) -> None:
         self._terminated = True
         if self.process.is_alive():

@@ -1,5 +1,6 @@
 """A worker process: claim a job, run it through an executor, report, record the outcome; stand by while the
-database fails (locked, gone) instead of dying.
+database fails (locked, gone) instead of dying. A job that reports no progress for job_stall_seconds (a hung or
+stopped job process) is killed and re-queued, the run counting as an attempt.
 
 `balance worker` runs one in the foreground (it also reaps lost jobs); `balance serve` supervises N of them
 (app/jobs/supervisor.py), which reaps for them.
@@ -57,14 +58,19 @@ class LeaseLost(Exception):  # noqa: N818
 
 
 class ProgressTracker:
-    """Latest fraction and message; ETA from the rate so far."""
+    """Latest fraction and message; ETA from the rate so far; when the job last reported."""
 
     def __init__(self) -> None:
-        self.started = time.monotonic()
+        self.started = self.reported = time.monotonic()
         self.fraction, self.message = 0.0, "starting"
 
     def update(self, fraction: float, message: str) -> None:
         self.fraction, self.message = max(self.fraction, min(1.0, fraction)), message
+        self.reported = time.monotonic()
+
+    def silent_s(self) -> float:
+        """Seconds since the job's last report (or its start)."""
+        return time.monotonic() - self.reported
 
     def eta_s(self) -> float | None:
         if self.fraction <= 0.01:
@@ -181,6 +187,9 @@ class Worker:
             if outcome is not None:
                 self.conclude(job, outcome)
                 return
+            if s.job_stall_seconds and tracker.silent_s() >= s.job_stall_seconds:
+                self.stalled(job, handle, tracker.silent_s())
+                return
             now = time.monotonic()
             if now >= next_beat:
                 try:
@@ -213,6 +222,17 @@ class Worker:
                     log.info("job %s re-queued: this worker is stopping", job.id)
                 return
             time.sleep(POLL_CHILD_S)
+
+    def stalled(self, job: Job, handle: JobHandle, silent_s: float) -> None:
+        """The watchdog: the job process reported nothing for job_stall_seconds (hung, stopped, deadlocked):
+        killed outright (SIGTERM would wait on a stopped process) and run again, or failed after max_attempts."""
+        why = f"no progress for {silent_s:.0f} s (watchdog, job_stall_seconds={self.settings.job_stall_seconds:g})"
+        log.warning("job %s: %s; killing its process", job.id, why)
+        getattr(handle, "kill", handle.terminate)()
+        result = self.retrying(
+            "re-queueing", lambda: queue.retry_or_fail(self.db, job.id, self.id, self.settings.max_attempts, why)
+        )
+        log.info("job %s after the watchdog: %s", job.id, result)
 
     def conclude(self, job: Job, outcome: Outcome) -> None:
         if outcome.detail:

@@ -1,6 +1,6 @@
 """Dashboard login sessions, kept server-side: the cookie holds an opaque random token, the database its SHA-256,
 the user, the key the login used, a form (CSRF) token and the expiry. Logout deletes the row; revoking the key
-deletes its sessions (app.services.accounts)."""
+deletes its sessions (app.services.accounts); a login ends the user's older sessions (end_older_sessions)."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from sqlalchemy import delete, select
 
 from app.core.db import Database
 from app.core.lookups import LookupCache
+from app.core.security import request_context
 from app.models.service import DashboardSession
 from app.models.tables import ApiKey, Clinic, User, utcnow
 from app.services.accounts import Caller
@@ -33,12 +34,26 @@ class FoundSession:
     caller: Caller
 
 
-def open_session(db: Database, caller: Caller, seconds: int) -> tuple[str, FoundSession]:
-    """A new session for the caller (and expired ones swept away): (the cookie's token, the session)."""
+def _ends_older_sessions(end_older: bool | None) -> bool:
+    """As asked, else as the served request's settings say (end_older_sessions), else yes."""
+    if end_older is not None:
+        return end_older
+    context = request_context()
+    return context is None or bool(context.settings.end_older_sessions)
+
+
+def open_session(db: Database, caller: Caller, seconds: int, end_older: bool | None = None) -> tuple[str, FoundSession]:
+    """A new session for the caller (and expired ones swept away; the user's older ones too, unless
+    `end_older` is false or end_older_sessions is): (the cookie's token, the session)."""
     token = secrets.token_urlsafe(32)
     now = utcnow()
+    ended: list[str] = []
     with db.write() as session:
         session.execute(delete(DashboardSession).where(DashboardSession.expires_at <= now))
+        if _ends_older_sessions(end_older):
+            older = DashboardSession.user_id == caller.user_id
+            ended = list(session.scalars(select(DashboardSession.token_sha256).where(older)))
+            session.execute(delete(DashboardSession).where(older))
         row = DashboardSession(
             token_sha256=_digest(token),
             csrf_token=secrets.token_urlsafe(32),
@@ -48,7 +63,12 @@ def open_session(db: Database, caller: Caller, seconds: int) -> tuple[str, Found
         )
         session.add(row)
         session.flush()
-        return token, FoundSession(row.id, row.csrf_token, row.expires_at, caller)
+        found = FoundSession(row.id, row.csrf_token, row.expires_at, caller)
+    context = request_context()
+    if context is not None:  # this process forgets them at once; others within lookup_cache_seconds
+        for digest in ended:
+            context.lookups.discard(("session", digest))
+    return token, found
 
 
 def _find(db: Database, token: str) -> FoundSession | None:

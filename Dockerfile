@@ -3,6 +3,9 @@ FROM python:3.11-slim
 WORKDIR /srv/balance
 ENV PYTHONUNBUFFERED=1 OMP_NUM_THREADS=1 \
     BALANCE_DATA_DIR=/var/lib/balance BALANCE_TRAINED_DIR=/srv/balance/trained
+# The reports' PDFs: DejaVu Sans (Latin, Greek, Cyrillic) and WenQuanYi Micro Hei (CJK).
+RUN apt-get update -qq && apt-get install -y -qq --no-install-recommends fonts-dejavu-core fonts-wqy-microhei \
+    && rm -rf /var/lib/apt/lists/*
 RUN pip install --no-cache-dir torch==2.13.0 --index-url https://download.pytorch.org/whl/cpu
 COPY pyproject.toml README.md alembic.ini ./
 COPY engine engine

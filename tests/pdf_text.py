@@ -1,18 +1,15 @@
-"""The text drawn in a PDF written by fpdf2, for tests: its content streams inflated, the strings shown."""
+"""The text drawn in a PDF, for tests: pypdf's extraction, which reads Unicode fonts' ToUnicode maps."""
 
 from __future__ import annotations
 
-import re
-import zlib
+import io
+
+from pypdf import PdfReader
+
+
+def pdf_pages(content: bytes) -> list[str]:
+    return [page.extract_text() for page in PdfReader(io.BytesIO(content)).pages]
 
 
 def pdf_text(content: bytes) -> str:
-    streams = re.findall(rb"stream\r?\n(.*?)\r?\nendstream", content, re.S)
-    text = []
-    for raw in streams:
-        try:
-            data = zlib.decompress(raw)
-        except zlib.error:
-            continue
-        text += [m.decode("latin-1") for m in re.findall(rb"\((.*?)(?<!\\)\)\s*Tj", data, re.S)]
-    return " ".join(text).replace("\\(", "(").replace("\\)", ")")
+    return " ".join(" ".join(pdf_pages(content)).split())

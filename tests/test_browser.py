@@ -46,6 +46,8 @@ def server(tmp_path_factory):
     port = free_port()
     balance = [sys.executable, "-m", "app.cli"]
     env = {**os.environ, "BALANCE_TRAINED_DIR": str(ROOT / "trained")}
+    # `users create` needs a database: only `db upgrade` (and a first serve) make one.
+    subprocess.run([*balance, "db", "upgrade", "--data-dir", str(data_dir)], cwd=ROOT, env=env, check=True)
     created = subprocess.run(
         [
             *balance,
@@ -339,7 +341,7 @@ def test_the_clinics_path(server, worker, tmp_path):
         assert page.input_value("#strength_soleus_l") == "0.7" and page.input_value("#strength_vasti_r") == "0.7"
         page.fill("#mass_kg", "683.5")  # a typo: the form says which field and keeps everything typed
         page.click("#save-subject")
-        assert "mass: Input should be less than or equal to 300" in page.locator(".error").inner_text()
+        assert "mass: 683.5 is above the allowed range (10 to 300 kg)" in page.locator(".error").inner_text()
         assert page.input_value("#label") == "Clinic path" and page.input_value("#strength_soleus_l") == "0.7"
         page.fill("#mass_kg", "68.35")
         page.click("#save-subject")
@@ -400,7 +402,7 @@ def test_the_clinics_path(server, worker, tmp_path):
         # A second visit (left side 30% weaker) with its region, then the two visits compared.
         page.goto(subject_url)
         page.click("#new-visit")
-        page.fill("#visit_date", "2027-01-15")
+        page.fill("#visit_date", "2026-12-15")
         page.click("#preset-left_weak30")
         page.click("#save-profile")
         page.wait_for_selector("#profile-description")
@@ -410,7 +412,7 @@ def test_the_clinics_path(server, worker, tmp_path):
         page.click("#visits-link")
         page.wait_for_selector("#timeline-plot .main-svg")
         dates = page.evaluate("() => document.getElementById('timeline-plot').data[0].x")
-        assert dates == ["2026-11-02", "2027-01-15"]
+        assert dates == ["2026-11-02", "2026-12-15"]
         assert "Since v1 (2026-11-02)" in page.inner_text("#visit-2 .change")
         assert max(no_horizontal_overflow(page, ("#timeline", "table")).values()) <= 0
         page.click("#visit-2 .change a")

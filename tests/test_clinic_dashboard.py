@@ -50,6 +50,11 @@ def subject_form(label: str = "P-7", preset: str = "left_weak30", **fields) -> d
     return form | fields
 
 
+def subject_id(created) -> int:
+    """The new subject's id from the redirect to its page (/subjects/ID?done=...)."""
+    return int(created.headers["location"].split("?")[0].rsplit("/", 1)[1])
+
+
 def count(db, table) -> int:
     with db.read() as session:
         return session.scalar(select(func.count()).select_from(table))
@@ -83,8 +88,8 @@ def test_profile_form_round_trip_and_compact_form():
     values = profile_values(MuscleProfile()) | {"strength_soleus_l": "2.5", "tau_act_scale": "0,1"}
     parsed = parse_profile(values)
     assert parsed.profile is None and parsed.errors == {
-        "strength_soleus_l": "soleus (left) strength: 2.5 is out of range, allowed 0 to 2",
-        "tau_act_scale": "activation time constant (x healthy): 0.1 is out of range, allowed 0.25 to 4",
+        "strength_soleus_l": "soleus (left) strength: 2.5 is above the allowed range (0 to 2)",
+        "tau_act_scale": "activation time constant (x healthy): 0.1 is below the allowed range (0.25 to 4)",
     }
 
 
@@ -96,16 +101,16 @@ def test_create_a_subject_with_a_preset_and_see_its_errors_with_what_was_typed(d
     answer = post_form(client, "/subjects/new", data=subject_form(height_m="3.1", strength_soleus_l="2.5"))
     assert answer.status_code == 422
     text = answer.text
-    assert "height: Input should be less than or equal to 2.5; allowed 0.5 to 2.5 m" in text
-    assert "soleus (left) strength: 2.5 is out of range, allowed 0 to 2" in text
+    assert "height: 3.1 is above the allowed range (0.5 to 2.5 m)" in text
+    assert "soleus (left) strength: 2.5 is above the allowed range (0 to 2)" in text
     assert 'value="3.1"' in text and 'value="2.5"' in text and 'value="P-7"' in text  # kept as typed
     both = post_form(client, "/subjects/new", data=subject_form(date_of_birth="1964-03-01"))
-    assert both.status_code == 422 and "age: give date_of_birth or age_years, not both" in both.text
+    assert both.status_code == 422 and "age: give the date of birth or the age, not both" in both.text
     assert count(db, Subject) == 0 and count(db, Profile) == 0  # nothing half-written
 
     created = post_form(client, "/subjects/new", data=subject_form(), follow_redirects=False)
     assert created.status_code == 303
-    sid = int(created.headers["location"].rsplit("/", 1)[1])
+    sid = subject_id(created)
     subject = client.get(f"/api/v1/subjects/{sid}").json()
     assert subject["age_years"] == 61 and subject["sex"] == "male" and subject["height_m"] == 1.64
     assert subject["mass_kg"] == 68.35 and subject["notes"] == "one fall in 12 months"
@@ -117,7 +122,7 @@ def test_create_a_subject_with_a_preset_and_see_its_errors_with_what_was_typed(d
 
 def test_edit_a_subject_and_record_a_new_visit(dashboard):
     client, _, keys = dashboard
-    sid = int(post_form(client, "/subjects/new", data=subject_form(), follow_redirects=False).headers["location"][10:])
+    sid = subject_id(post_form(client, "/subjects/new", data=subject_form(), follow_redirects=False))
     edit = client.get(f"/subjects/{sid}/edit").text
     assert 'value="61"' in edit and 'value="1.64"' in edit
     changed = subject_form(label="P-7b", age_years="", date_of_birth="1964-03-01", mass_kg="70")
@@ -126,22 +131,22 @@ def test_edit_a_subject_and_record_a_new_visit(dashboard):
     assert subject["label"] == "P-7b" and subject["date_of_birth"] == "1964-03-01" and subject["age_years"] is None
     assert subject["mass_kg"] == 70.0 and subject["updated_at"] is not None
     wrong = post_form(client, f"/subjects/{sid}/edit", data=changed | {"mass_kg": "700", "label": ""})
-    assert wrong.status_code == 422 and "mass: Input should be less than or equal to 300" in wrong.text
+    assert wrong.status_code == 422 and "mass: 700 is above the allowed range (10 to 300 kg)" in wrong.text
     assert "label: " in wrong.text and 'value="700"' in wrong.text
     assert client.get(f"/api/v1/subjects/{sid}").json()["mass_kg"] == 70.0
 
     form = client.get(f"/subjects/{sid}/profile").text
     assert 'id="strength_soleus_l" value="0.7"' in form  # starts from the current profile
-    visit = profile_values(PRESETS["left_hemiplegia"][1]) | {"visit_date": "2027-01-15", "visit_note": "after stroke"}
-    bad = post_form(client, f"/subjects/{sid}/profile", data=visit | {"visit_date": "15/01/2027"})
-    assert bad.status_code == 422 and "visit date: " in bad.text and 'value="15/01/2027"' in bad.text
+    visit = profile_values(PRESETS["left_hemiplegia"][1]) | {"visit_date": "2026-12-15", "visit_note": "after stroke"}
+    bad = post_form(client, f"/subjects/{sid}/profile", data=visit | {"visit_date": "15/12/2026"})
+    assert bad.status_code == 422 and "visit date: " in bad.text and 'value="15/12/2026"' in bad.text
     assert post_form(client, f"/subjects/{sid}/profile", data=visit, follow_redirects=False).status_code == 303
     versions = client.get(f"/api/v1/subjects/{sid}/profiles").json()
-    assert [(v["version"], v["visit_date"]) for v in versions] == [(1, "2026-11-02"), (2, "2027-01-15")]
+    assert [(v["version"], v["visit_date"]) for v in versions] == [(1, "2026-11-02"), (2, "2026-12-15")]
     assert versions[1]["profile"]["side_strength"] == {"l": 0.0}
     other = client.post(
         f"/api/v1/subjects/{sid}/profiles",
-        json={"profile": {"strength": 0.7}, "visit_date": "2027-02-01"},
+        json={"profile": {"strength": 0.7}, "visit_date": "2026-12-20"},
         headers={"X-API-Key": keys["b"]},
     )
     assert other.status_code == 404  # another clinic's subject
@@ -150,8 +155,8 @@ def test_edit_a_subject_and_record_a_new_visit(dashboard):
 def test_visits_timeline_report_and_pdf(dashboard):
     client, db, _ = dashboard
     created = post_form(client, "/subjects/new", data=subject_form(preset="weak30"), follow_redirects=False)
-    sid = int(created.headers["location"][10:])
-    visit = profile_values(PRESETS["left_weak30"][1]) | {"visit_date": "2027-01-15"}
+    sid = subject_id(created)
+    visit = profile_values(PRESETS["left_weak30"][1]) | {"visit_date": "2026-12-15"}
     post_form(client, f"/subjects/{sid}/profile", data=visit)
     with db.read() as session:
         subject = session.get(Subject, sid)
@@ -169,17 +174,18 @@ def test_visits_timeline_report_and_pdf(dashboard):
     assert recording.status_code == 303
 
     page = client.get(f"/subjects/{sid}/visits").text
-    assert 'id="timeline-plot"' in page and "Visit v2, 2027-01-15" in page and "Visit v1, 2026-11-02" in page
+    assert 'id="timeline-plot"' in page and "Visit v2, 2026-12-15" in page and "Visit v1, 2026-11-02" in page
     assert f"/compare?a={first}&amp;b={second}" in page  # the two visits, one click apart
     assert "89% of healthy: reduced" in page  # weak30 against the matched shipped reference
     timeline = re.search(r'Plotly.newPlot\(\s*"timeline-plot",\s*(\[.*?\]),\s*\{', page, re.S)
     traces = json.loads(timeline.group(1))
-    assert traces[0]["x"] == ["2026-11-02", "2027-01-15"] and traces[0]["y"][0] == pytest.approx(89, abs=0.5)
+    assert traces[0]["x"] == ["2026-11-02", "2026-12-15"] and traces[0]["y"][0] == pytest.approx(89, abs=0.5)
 
     report = client.get(f"/subjects/{sid}/visits/2/report")
     assert report.status_code == 200
     text = report.text
-    assert "visit</th><td>v2 of 2, 2027-01-15" in text and "61 years" in text and "left side 30% weaker" in text
+    assert "visit</th><td>v2 of 2, 2026-12-15 (entered" in text and "61 years" in text
+    assert "left side 30% weaker" in text
     assert f"Compared with healthy reference #{reference}, sampled the same way (1000 trials)" in text
     assert "Against visit v1 (2026-11-02, region #" in text and "reading reduced" in text
     assert "BDS00043.txt" in text and "cop filter" in text and "force integration" in text
@@ -188,7 +194,7 @@ def test_visits_timeline_report_and_pdf(dashboard):
     assert pdf.status_code == 200 and pdf.headers["content-type"] == "application/pdf"
     assert pdf.content.startswith(b"%PDF") and "attachment" in pdf.headers["content-disposition"]
     drawn = pdf_text(pdf.content)
-    assert "P-7" in drawn and "v2 of 2, 2027-01-15" in drawn and "left side 30% weaker" in drawn
+    assert "P-7" in drawn and "v2 of 2, 2026-12-15" in drawn and "left side 30% weaker" in drawn
     assert "BDS00043.txt" in drawn and "Against visit v1" in drawn and "code version" in drawn
     assert client.get(f"/subjects/{sid}/visits/3/report").status_code == 404
     assert client.get(f"/subjects/{sid}/visits/3/report.pdf").status_code == 404
@@ -196,7 +202,7 @@ def test_visits_timeline_report_and_pdf(dashboard):
 
 def test_import_a_recording_in_the_dashboard_and_its_margins_over_time(dashboard):
     client, db, _ = dashboard
-    sid = int(post_form(client, "/subjects/new", data=subject_form(), follow_redirects=False).headers["location"][10:])
+    sid = subject_id(post_form(client, "/subjects/new", data=subject_form(), follow_redirects=False))
     with db.read() as session:
         subject = session.get(Subject, sid)
         clinic_id, profile_id = subject.clinic_id, subject.profiles[0].id
@@ -235,7 +241,7 @@ def test_import_a_recording_in_the_dashboard_and_its_margins_over_time(dashboard
 def test_the_clinic_forms_need_the_csrf_token(dashboard):
     """Every POST the clinic's pages added goes through the dashboard's CSRF check, like login and the rest."""
     client, db, _ = dashboard
-    sid = int(post_form(client, "/subjects/new", data=subject_form(), follow_redirects=False).headers["location"][10:])
+    sid = subject_id(post_form(client, "/subjects/new", data=subject_form(), follow_redirects=False))
     forms = {
         "/subjects/new": subject_form(label="no token"),
         f"/subjects/{sid}/edit": subject_form(label="no token"),

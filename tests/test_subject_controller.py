@@ -97,7 +97,7 @@ def test_a_subjects_jobs_run_the_conditioned_controller_unless_they_name_another
     assert healthy["profile"]["strength"] == 1.0 and healthy["subject_id"] is None
 
     page = client.get(f"/subjects/{sid}").text
-    assert "<option selected>adaptive</option>" in page and "<option>method1</option>" in page
+    assert '<option value="adaptive" selected>' in page and '<option value="method1">' in page
     assert 'id="conditioned-missing"' not in page
 
 
@@ -115,7 +115,7 @@ def test_without_the_conditioned_controller_a_subjects_jobs_fall_back_to_method1
 
         page = client.get(f"/subjects/{sid}").text
         choices = page.split('id="region-controller">')[1].split("</select>")[0]
-        assert "<option selected>method1</option>" in choices and "adaptive" not in choices
+        assert '<option value="method1" selected>' in choices and "adaptive" not in choices
         assert "The profile-conditioned controller adaptive is not installed here: method1" in page
 
 
@@ -202,6 +202,6 @@ def test_regions_say_whether_the_controller_extrapolates_beyond_its_training_pro
 
     report = client.get(f"/subjects/{subjects['outside']}/visits/1/report").text
     assert 'class="adaptation-warning warning"' in report and EXTRAPOLATION_WORDS in report
-    assert "<th>region: controller and profile</th><td>extrapolation</td>" in report
+    assert "region: controller and profile: extrapolation" in report
     drawn = " ".join(pdf_text(client.get(f"/subjects/{subjects['outside']}/visits/1/report.pdf").content).split())
     assert f"Region #{outside['id']} (adaptive). Extrapolation:" in drawn and EXTRAPOLATION_WORDS in drawn

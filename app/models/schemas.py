@@ -12,6 +12,7 @@ import annotated_types
 from pydantic import (
     AfterValidator,
     BaseModel,
+    BeforeValidator,
     ConfigDict,
     Field,
     StringConstraints,
@@ -50,6 +51,17 @@ def text(min_length: int | None = None, max_length: int | None = None) -> Any:
     ]
 
 
+def _iso_date(value: Any) -> Any:
+    """A date in a JSON body is ISO text (2026-11-02): strict bodies take it, and nothing looser (no numbers)."""
+    if isinstance(value, str):
+        try:
+            return date.fromisoformat(value.strip())
+        except ValueError:
+            raise PydanticCustomError("date_format", "must be a date, YYYY-MM-DD") from None
+    return value
+
+
+IsoDate = Annotated[date, BeforeValidator(_iso_date)]
 Text = text()
 Name = text(1, 200)
 Id = Annotated[int, Field(ge=1, le=ID_MAX, description=f"an id, in [1, {ID_MAX}]")]
@@ -105,7 +117,7 @@ def today() -> date:
 class SubjectDetails(Strict):
     """Who the subject is: each field optional; the date of birth or the age, not both."""
 
-    date_of_birth: date | None = Field(None, description=f"from {EARLIEST_BIRTH.isoformat()} to today")
+    date_of_birth: IsoDate | None = Field(None, description=f"from {EARLIEST_BIRTH.isoformat()} to today")
     age_years: int | None = Field(
         None, ge=AGE_RANGE[0], le=AGE_RANGE[1], description=f"whole years, in [{AGE_RANGE[0]}, {AGE_RANGE[1]}]"
     )
@@ -127,12 +139,24 @@ class SubjectDetails(Strict):
     @model_validator(mode="after")
     def _birth_or_age(self) -> SubjectDetails:
         if self.date_of_birth is not None and self.age_years is not None:
-            raise ValueError("give date_of_birth or age_years, not both")
+            raise ValueError("give the date of birth or the age, not both")
         return self
 
 
+def _not_in_future(value: date | None) -> date | None:
+    if value is not None and value > today():
+        raise PydanticCustomError(
+            "future_date", "a visit cannot be dated after today ({today})", {"today": today().isoformat()}
+        )
+    return value
+
+
+VisitDate = Annotated[IsoDate, AfterValidator(_not_in_future)]
+Reason = Annotated[text(1, 2000), Field(description="why (1 to 2000 characters): kept in the audit trail")]
+
+
 class VisitFields(Strict):
-    visit_date: date | None = Field(None, description="the day the profile was measured (default today)")
+    visit_date: VisitDate | None = Field(None, description="the day the profile was measured (default today; no later)")
     visit_note: Notes | None = Field(None, description="what was seen or measured at the visit")
 
 
@@ -145,6 +169,7 @@ class SubjectCreate(SubjectDetails, VisitFields):
 class SubjectUpdate(SubjectDetails):
     label: Name | None = Field(None, description="may be left out, not null")
     notes: Notes | None = Field(None, description="null clears the notes")
+    reason: Reason | None = Field(None, description="why the details change (kept in the audit trail)")
 
     @field_validator("label", mode="before")
     @classmethod
@@ -169,11 +194,43 @@ class ProfilePublic(BaseModel):
     visit_date: date
     note: str | None
     created_at: UtcDatetime
+    withdrawn_at: UtcDatetime | None = Field(None, description="set when the visit was withdrawn (entered in error)")
+    withdrawn_reason: str | None = None
 
     @computed_field
     @property
     def healthy(self) -> bool:
         return self.profile.is_healthy()
+
+
+class VisitCorrection(Strict):
+    """A correction of a visit: any of its date, note and (while no region or recording uses it) its profile,
+    with the reason; what it replaces stays in the audit trail."""
+
+    visit_date: VisitDate | None = Field(None, description="the corrected date (not after today)")
+    visit_note: Notes | None = Field(None, description="the corrected note (an empty text clears it)")
+    profile: StrictProfile | None = Field(None, description="the corrected profile: only for a visit without regions")
+    reason: Reason
+
+
+class Withdrawal(Strict):
+    """Withdraw a record entered in error, or restore a withdrawn one: it is kept, with the reason."""
+
+    reason: Reason
+
+
+class AuditEntryPublic(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+    id: int
+    subject_id: int | None
+    record_type: str = Field(description="subject, visit, recording or region")
+    record_id: int = Field(description="the subject's id, the visit's version, the recording's or region's id")
+    action: str = Field(description="created, corrected, withdrawn, restored or deleted")
+    actor: str = Field(description="the user's e-mail, or 'service' for what a job stored")
+    changes: dict[str, Any] = Field(description="field -> [before, after]")
+    reason: str | None
+    at: UtcDatetime
 
 
 class SubjectPublic(BaseModel):

@@ -98,7 +98,9 @@ class Subject(Base):
 
     @property
     def current_profile(self) -> Profile:
-        return self.profiles[-1]
+        """The current visit: the latest by date (then by version) of those not withdrawn."""
+        active = [p for p in self.profiles if p.withdrawn_at is None] or self.profiles
+        return max(active, key=lambda p: (p.visit_date, p.version))
 
 
 class Profile(Base):
@@ -117,6 +119,9 @@ class Profile(Base):
     visit_date: Mapped[date] = mapped_column(Date, default=lambda: utcnow().date())
     note: Mapped[str | None] = mapped_column(Text)
     created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+    withdrawn_at: Mapped[datetime | None] = mapped_column(DateTime)
+    """A withdrawn visit (entered in error) stays stored and listed, out of readings, timelines and jobs."""
+    withdrawn_reason: Mapped[str | None] = mapped_column(Text)
     subject: Mapped[Subject] = relationship(back_populates="profiles")
 
 
@@ -190,3 +195,38 @@ class Region(Base):
     subject: Mapped[Subject | None] = relationship(back_populates="regions")
     profile: Mapped[Profile | None] = relationship()
     controller: Mapped[Controller] = relationship()
+
+
+AUDIT_RECORDS = ("subject", "visit", "recording", "region")
+AUDIT_ACTIONS = ("created", "corrected", "withdrawn", "restored", "deleted")
+
+
+class AuditEntry(Base):
+    """One change to a clinical record: who, when, what changed (field -> [before, after]) and why.
+
+    Rows are only ever added. subject_id is kept NULL after the subject is deleted; `changes` of that entry
+    holds the label it had, so the trail still says whose record it was."""
+
+    __tablename__ = "audit_entries"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    clinic_id: Mapped[int] = mapped_column(ForeignKey("clinics.id", ondelete="CASCADE"), index=True)
+    subject_id: Mapped[int | None] = mapped_column(ForeignKey("subjects.id", ondelete="SET NULL"), index=True)
+    record_type: Mapped[str] = mapped_column(String(16))
+    record_id: Mapped[int] = mapped_column(Integer)
+    action: Mapped[str] = mapped_column(String(16))
+    actor: Mapped[str] = mapped_column(String(320))
+    actor_user_id: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"))
+    changes: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    reason: Mapped[str | None] = mapped_column(Text)
+    at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+
+
+class RecordingWithdrawal(Base):
+    """A recording withdrawn (the wrong file, the wrong subject): kept, out of the visit's margins and reports.
+    Restoring it deletes this row; the audit trail keeps both."""
+
+    __tablename__ = "recording_withdrawals"
+    recording_id: Mapped[int] = mapped_column(ForeignKey("recordings.id", ondelete="CASCADE"), primary_key=True)
+    clinic_id: Mapped[int] = mapped_column(ForeignKey("clinics.id", ondelete="CASCADE"), index=True)
+    reason: Mapped[str] = mapped_column(Text)
+    withdrawn_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)

@@ -1,9 +1,12 @@
-"""One visit's report, as data for its HTML page and its PDF: who, when, the profile, the newest region of
-the visit over its matched healthy reference with the clinician's reading, the recordings' margins, the
-change since the previous visit, and where every figure came from."""
+"""One visit's report, as data for its HTML page, its PDF and its FHIR export: the clinic, who and when, the
+profile, the newest region of the visit over its matched healthy reference with the clinician's reading, the
+recordings' margins (withdrawn ones left out), the change since the previous visit, the record history of
+what it shows, and where every figure came from."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from datetime import UTC
 from importlib.metadata import PackageNotFoundError, version
 from typing import Any
 
@@ -12,7 +15,7 @@ from sqlalchemy.orm import Session
 from app.core.errors import NotFoundError
 from app.models.schemas import ClinicalSummary, SubjectPublic
 from app.models.tables import Region, Subject, utcnow
-from app.services import profile_text
+from app.services import audit, profile_text
 from app.services import regions as views
 from app.services import visits as visit_data
 from engine.region.figure import outline
@@ -25,7 +28,25 @@ def service_version() -> str:
         return "unknown"
 
 
-def visit_report(session: Session, subject: Subject, version_number: int) -> dict[str, Any]:
+@dataclass(frozen=True)
+class Filing:
+    """Who files the report: the clinic's name and address lines, and the clinician who prints it."""
+
+    clinic_name: str = ""
+    address_lines: tuple[str, ...] = field(default_factory=tuple)
+    clinician: str | None = None
+
+    @classmethod
+    def of(cls, clinic_name: str, settings: Any, clinician: str | None) -> Filing:
+        """From the settings' report_clinic_name and report_clinic_address, else the clinic account's name."""
+        address = (settings.report_clinic_address or "").replace(";", "\n")
+        lines = tuple(line.strip() for line in address.splitlines() if line.strip())
+        return cls(settings.report_clinic_name or clinic_name, lines, clinician)
+
+
+def visit_report(
+    session: Session, subject: Subject, version_number: int, filing: Filing | None = None
+) -> dict[str, Any]:
     """The report of the subject's visit `version_number` (NotFoundError for a version it does not have)."""
     visits = visit_data.subject_visits(session, subject, with_traces=True)
     visit = visit_data.visit_of(visits, version_number)
@@ -36,10 +57,21 @@ def visit_report(session: Session, subject: Subject, version_number: int) -> dic
     reference = _reference(session, summary)
     previous = visit_data.previous_visit(visits, visit)
     profile = visit.muscle_profile
+    filing = filing or Filing()
     return {
+        "clinic": {"name": filing.clinic_name, "address_lines": list(filing.address_lines)},
+        "clinician": filing.clinician,
         "subject": SubjectPublic.model_validate(subject),
         "age": visit_data.age_at(subject, visit.date),
-        "visit": {"version": visit.version, "date": visit.date.isoformat(), "note": visit.profile.note},
+        "visit": {
+            "version": visit.version,
+            "date": visit.date.isoformat(),
+            "note": visit.profile.note,
+            "entered_at": _utc(visit.profile.created_at),
+            "withdrawn": visit.withdrawn,
+            "withdrawn_reason": visit.profile.withdrawn_reason,
+        },
+        "tests": _tests(visit),
         "visit_count": len(visits),
         "profile": {
             "description": profile_text.describe(profile),
@@ -57,8 +89,33 @@ def visit_report(session: Session, subject: Subject, version_number: int) -> dic
         "recordings": visit_data.recording_margins(visit),
         "change": visit_data.change(previous, visit),
         "provenance": _provenance(region, reference),
-        "generated_at": utcnow().replace(microsecond=0).isoformat(sep=" ") + " UTC",
+        "history": _history(session, subject, visit),
+        "generated_at": _utc(utcnow()),
+        "generated_iso": utcnow().replace(microsecond=0, tzinfo=UTC).isoformat(),
     }
+
+
+def _utc(moment) -> str:
+    return moment.replace(microsecond=0).isoformat(sep=" ", timespec="minutes") + " UTC"
+
+
+def _tests(visit: visit_data.Visit) -> list[tuple[str, str]]:
+    """(what, when): the region's computation and each recording's import, the times of the visit's tests."""
+    rows = [(f"recording {r.label} (#{r.id}), imported", _utc(r.created_at)) for r in visit.recordings]
+    region = visit.newest_region
+    if region is not None:
+        rows.insert(0, (f"region #{region.id} ({region.strategy}), computed", _utc(region.created_at)))
+    return rows
+
+
+def _history(session: Session, subject: Subject, visit: visit_data.Visit) -> list[Any]:
+    """The audit entries of what the report shows: the subject, this visit, its regions and recordings."""
+    mine = {("subject", subject.id), ("visit", visit.version)}
+    mine |= {("region", r.id) for r in visit.regions}
+    mine |= {("recording", r.id) for r in visit.recordings} | {
+        ("recording", r.id) for r, _ in visit.withdrawn_recordings
+    }
+    return [e for e in audit.subject_trail(session, subject) if (e.record_type, e.record_id) in mine]
 
 
 def _reference(session: Session, summary) -> Region | None:
@@ -114,7 +171,7 @@ def _provenance(region: Region | None, reference: Region | None) -> list[tuple[s
 def summary_rows(s: ClinicalSummary) -> list[tuple[str, str]]:
     """The reading's figures as (what, value) rows, the subject page's table in text."""
     reach, ref, lost = s.reach or {}, s.reference_reach or {}, s.lost or {}
-    area = f"{s.area_pct_of_reference:.0f}% of the reference ({s.area:.4f} vs {s.reference_area:.4f} m*m/s)"
+    area = f"{s.area_pct_of_reference:.0f}% of the reference ({s.area:.4f} vs {s.reference_area:.4f} m·m/s)"
     rows = [("PBR area", area)]
     for direction in ("forward", "backward"):
         rows.append(

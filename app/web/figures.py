@@ -80,6 +80,7 @@ def regions_figure(
         yaxis_title="COM velocity (m/s)",
         xaxis={"range": list(PLOT_X_RANGE)},
         hovermode="closest",
-        legend={"font": {"size": 10}},
+        legend={"orientation": "h", "yanchor": "top", "y": -0.15, "font": {"size": 10}},
+        margin={"l": 50, "r": 20},
     )
     return fig

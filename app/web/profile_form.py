@@ -4,12 +4,12 @@ field and range."""
 
 from __future__ import annotations
 
-import math
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 from app.services.profile_text import MUSCLE_LABELS, PRESETS, SIDE_LABELS, TAU_FIELDS
+from app.web.number_input import Correction, NumberField, parse_number
 from engine.model.compiled import MUSCLE_NAMES, SIDES
 from engine.sim.profiles import STRENGTH_MAX, STRENGTH_MIN, TAU_SCALE_MAX, TAU_SCALE_MIN, MuscleProfile
 
@@ -50,27 +50,27 @@ class ParsedProfile:
     errors: dict[str, str]  # field name -> message naming the field and its range
 
 
+def number_field(name: str) -> NumberField:
+    """A strength (a percentage typed for a factor is offered as the factor) or a time-constant scale."""
+    lo, hi = field_range(name)
+    percent = () if name in TAU_FIELDS else (Correction(10, 100 * hi, 0.01, "%"),)
+    return NumberField(field_label(name), "", lo, hi, corrections=percent)
+
+
 def parse_profile(form: Mapping[str, str]) -> ParsedProfile:
     """The profile the form's fields describe; every bad field is an error (none stops at the first)."""
     numbers: dict[str, float] = {}
     errors: dict[str, str] = {}
     names = [strength_field(m, s) for s in SIDES for m in MUSCLE_NAMES] + list(TAU_FIELDS)
     for name in names:
-        lo, hi = field_range(name)
-        text = (form.get(name) or "").strip().replace(",", ".")
-        allowed = f"allowed {lo:g} to {hi:g}"
-        if not text:
-            errors[name] = f"{field_label(name)}: required, {allowed}"
-            continue
-        try:
-            value = float(text)
-        except ValueError:
-            errors[name] = f"{field_label(name)}: {text[:40]!r} is not a number, {allowed}"
-            continue
-        if not (math.isfinite(value) and lo <= value <= hi):
-            errors[name] = f"{field_label(name)}: {text[:40]} is out of range, {allowed}"
-            continue
-        numbers[name] = value
+        field = number_field(name)
+        parsed = parse_number(form.get(name) or "", field)
+        if parsed.error:
+            errors[name] = parsed.error
+        elif parsed.value is None:
+            errors[name] = f"{field.label}: required ({field.allowed()})"
+        else:
+            numbers[name] = parsed.value
     if errors:
         return ParsedProfile(None, errors)
     strengths = {(m, s): numbers[strength_field(m, s)] for s in SIDES for m in MUSCLE_NAMES}

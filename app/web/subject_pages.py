@@ -7,7 +7,7 @@ from typing import Any
 
 from fastapi import APIRouter, Request
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import HTMLResponse, RedirectResponse, Response
+from fastapi.responses import HTMLResponse, Response
 
 from app.api.deps import DbDep, LoggedInClinicDep
 from app.core.db import Database
@@ -15,8 +15,9 @@ from app.core.errors import NotFoundError
 from app.models.schemas import ProfileCreate, SubjectCreate, SubjectPublic, SubjectUpdate, today
 from app.models.tables import Clinic
 from app.services import subjects as service
+from app.services.audit import Actor
 from app.web import profile_form, subject_form
-from app.web.pages import not_found_page, render, to_login
+from app.web.pages import actor_of, done, not_found_page, render, to_login
 
 router = APIRouter(include_in_schema=False)
 UNPROCESSABLE = 422
@@ -65,24 +66,47 @@ async def create_subject(request: Request, db: DbDep, clinic: LoggedInClinicDep)
     profile = profile_form.parse_profile(strengths)
     parsed = subject_form.parse(SubjectCreate, values, {"profile": profile.profile} if profile.profile else None)
     errors = profile.errors | parsed.errors  # a bad profile: the other fields are checked all the same
+    new_form = {"mode": "new", "values": values, "suggestions": parsed.suggestions}
     if errors or parsed.body is None:
         return render(
             request,
             "subject_form.html",
             UNPROCESSABLE,
-            mode="new",
-            values=values,
             errors=errors,
             error=_summary(errors),
+            **new_form,
             **_profile_context(strengths, profile.errors),
         )
-    subject_id = await run_in_threadpool(_create, db, clinic, parsed.body)
-    return RedirectResponse(f"/subjects/{subject_id}", status_code=303)
+    label = parsed.body.label
+    confirmed = _text_of(form.get("confirm_label")) == label
+    subject_id, same = await run_in_threadpool(_create, db, clinic, parsed.body, actor_of(request), confirmed)
+    if subject_id is None:
+        return render(
+            request,
+            "subject_form.html",
+            errors={},
+            duplicates=same,
+            confirm_label=label,
+            **new_form,
+            **_profile_context(strengths, {}),
+        )
+    return done(f"/subjects/{subject_id}", "subject-created")
 
 
-def _create(db: Database, clinic: Clinic, body: SubjectCreate) -> int:
+def _create(
+    db: Database, clinic: Clinic, body: SubjectCreate, actor: Actor, confirmed: bool
+) -> tuple[int | None, list[int]]:
+    """(the new subject's id, []); or (None, the subjects with its label) when the label is in use and the
+    clinician has not confirmed a second subject with it."""
     with db.write() as session:
-        return service.create_subject(session, clinic.id, body).id
+        same = service.subjects_labelled(session, clinic.id, body.label)
+        if same and not confirmed:
+            return None, same
+        return service.create_subject(session, clinic.id, body, actor).id, []
+
+
+def _text_of(value: object) -> str:
+    return value.strip() if isinstance(value, str) else ""
 
 
 @router.get("/subjects/{subject_id}/edit", response_class=HTMLResponse)
@@ -115,18 +139,19 @@ async def update_subject(request: Request, subject_id: int, db: DbDep, clinic: L
                 subject=subject,
                 values=values,
                 errors=parsed.errors,
+                suggestions=parsed.suggestions,
                 error=_summary(parsed.errors),
             )
-        await run_in_threadpool(_update, db, clinic, subject_id, parsed.body)
+        await run_in_threadpool(_update, db, clinic, subject_id, parsed.body, actor_of(request))
     except NotFoundError as e:
         return not_found_page(request, e)
-    return RedirectResponse(f"/subjects/{subject_id}", status_code=303)
+    return done(f"/subjects/{subject_id}", "subject-saved")
 
 
-def _update(db: Database, clinic: Clinic, subject_id: int, body: SubjectUpdate) -> None:
+def _update(db: Database, clinic: Clinic, subject_id: int, body: SubjectUpdate, actor: Actor) -> None:
     with db.write() as session:
         subject = service.own_subject(session, clinic.id, subject_id)
-        service.update_subject(session, subject, body, set(subject_form.SUBJECT_FIELDS))
+        service.update_subject(session, subject, body, set(subject_form.SUBJECT_FIELDS), actor)
 
 
 @router.get("/subjects/{subject_id}/profile", response_class=HTMLResponse)
@@ -172,16 +197,16 @@ async def add_visit(request: Request, subject_id: int, db: DbDep, clinic: Logged
                 error=_summary(errors),
                 **_profile_context(strengths, profile.errors),
             )
-        await run_in_threadpool(_add_profile, db, clinic, subject_id, parsed.body)
+        await run_in_threadpool(_add_profile, db, clinic, subject_id, parsed.body, actor_of(request))
     except NotFoundError as e:
         return not_found_page(request, e)
-    return RedirectResponse(f"/subjects/{subject_id}", status_code=303)
+    return done(f"/subjects/{subject_id}", "visit-saved")
 
 
-def _add_profile(db: Database, clinic: Clinic, subject_id: int, body: ProfileCreate) -> None:
+def _add_profile(db: Database, clinic: Clinic, subject_id: int, body: ProfileCreate, actor: Actor) -> None:
     with db.write() as session:
         subject = service.own_subject(session, clinic.id, subject_id)
-        service.add_profile_version(session, subject, body.profile, body)
+        service.add_profile_version(session, subject, body.profile, body, actor)
 
 
 def _subject(db: Database, clinic: Clinic, subject_id: int) -> SubjectPublic:

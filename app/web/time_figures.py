@@ -7,6 +7,8 @@ from plotly.subplots import make_subplots
 
 METHOD_COLOURS = {"cop_filter": "navy", "force_integration": "darkorange"}
 METHOD_LABELS = {"cop_filter": "COP filter", "force_integration": "force integration"}
+BELOW = {"orientation": "h", "yanchor": "top", "y": -0.18, "font": {"size": 10}}
+"""The legend under the plot: beside it, it leaves a phone's plot a few pixels wide."""
 
 
 def margins_over_time_figure(detail: dict, title: str) -> go.Figure:
@@ -46,7 +48,7 @@ def margins_over_time_figure(detail: dict, title: str) -> go.Figure:
     fig.update_yaxes(title_text="margin (cm), + inside", row=1, col=1)
     fig.update_yaxes(title_text="COM x from the ankle (cm)", row=2, col=1)
     fig.update_xaxes(title_text="time (s)", row=2, col=1)
-    fig.update_layout(title=title, height=560, legend={"font": {"size": 10}}, hovermode="x unified")
+    fig.update_layout(title=title, height=560, legend=BELOW, hovermode="x unified", margin={"l": 50, "r": 20})
     return fig
 
 
@@ -84,8 +86,14 @@ def timeline_figure(points: list[dict], title: str) -> go.Figure:
             ),
             secondary_y=True,
         )
-    fig.update_yaxes(title_text="PBR area, % of the healthy reference", rangemode="tozero", secondary_y=False)
-    fig.update_yaxes(title_text="reach at v = 0 (cm)", rangemode="tozero", secondary_y=True)
-    fig.update_xaxes(title_text="visit date", type="date")
-    fig.update_layout(title=title, height=420, legend={"font": {"size": 10}}, hovermode="closest")
+    fig.update_yaxes(
+        title_text="PBR area, % of the healthy reference", rangemode="tozero", tickformat=".0f", secondary_y=False
+    )
+    # Its own round ticks: synchronised with the left axis they read 3.03, 6.06, ...
+    fig.update_yaxes(
+        title_text="reach at v = 0 (cm)", rangemode="tozero", tickmode="auto", nticks=6, tickformat=".0f",
+        showgrid=False, secondary_y=True,
+    )  # fmt: skip
+    fig.update_xaxes(title_text="visit date", type="date", tickvals=dates, tickformat="%Y-%m-%d")
+    fig.update_layout(title=title, height=420, legend=BELOW, hovermode="closest", margin={"l": 50, "r": 50})
     return fig

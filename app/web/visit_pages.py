@@ -3,20 +3,27 @@ figures over visits as a timeline, two regions to compare, and each visit's repo
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Request
-from fastapi.responses import HTMLResponse, Response
+from typing import Annotated
 
-from app.api.deps import DbDep, LoggedInClinicDep
-from app.core.errors import NotFoundError
-from app.models.schemas import SubjectPublic
+from fastapi import APIRouter, Form, Request
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import HTMLResponse, Response
+from pydantic import ValidationError
+
+from app.api.deps import DbDep, IdPath, LoggedInClinicDep, SettingsDep
+from app.core.db import Database
+from app.core.errors import InputError, NotFoundError
+from app.models.schemas import SubjectPublic, VisitCorrection, Withdrawal
+from app.models.tables import Clinic
 from app.services import profile_text
 from app.services import regions as views
 from app.services import report as report_data
 from app.services import visits as visit_data
+from app.services.audit import Actor
+from app.services.report_pdf import report_pdf
 from app.services.subjects import own_subject
-from app.web import figures, time_figures
-from app.web.pages import not_found_page, render, to_login
-from app.web.report_pdf import report_pdf
+from app.web import figures, subject_form, time_figures
+from app.web.pages import actor_of, done, not_found_page, render, to_login
 from engine.pages.document import figure_div
 
 router = APIRouter(include_in_schema=False)
@@ -57,6 +64,12 @@ def _visit_row(visit: visit_data.Visit, change: dict | None) -> dict:
         "version": visit.version,
         "date": visit.date.isoformat(),
         "note": visit.profile.note,
+        "withdrawn": visit.withdrawn,
+        "withdrawn_reason": visit.profile.withdrawn_reason,
+        "withdrawn_recordings": [
+            {"id": r.id, "label": r.label, "reason": w.reason, "at": w.withdrawn_at}
+            for r, w in visit.withdrawn_recordings
+        ],
         "profile": profile_text.describe(visit.muscle_profile),
         "regions": [
             {"summary": views.summary(r), "reading": visit.summaries[r.id], "trials": r.figures.get("trials")}
@@ -68,13 +81,15 @@ def _visit_row(visit: visit_data.Visit, change: dict | None) -> dict:
 
 
 @router.get("/subjects/{subject_id}/visits/{version}/report", response_class=HTMLResponse)
-def report_page(request: Request, subject_id: int, version: int, db: DbDep, clinic: LoggedInClinicDep) -> Response:
+def report_page(
+    request: Request, subject_id: int, version: int, db: DbDep, settings: SettingsDep, clinic: LoggedInClinicDep
+) -> Response:
     if clinic is None:
         return to_login()
     try:
         with db.read() as session:
             subject = own_subject(session, clinic.id, subject_id)
-            report = report_data.visit_report(session, subject, version)
+            report = report_data.visit_report(session, subject, version, _filing(request, clinic, settings))
             plot = ""
             if report["region"] is not None:
                 region = views.visible_region(session, clinic.id, report["region"].id)
@@ -92,19 +107,162 @@ def report_page(request: Request, subject_id: int, version: int, db: DbDep, clin
 
 @router.get("/subjects/{subject_id}/visits/{version}/report.pdf")
 def report_pdf_download(
-    request: Request, subject_id: int, version: int, db: DbDep, clinic: LoggedInClinicDep
+    request: Request, subject_id: int, version: int, db: DbDep, settings: SettingsDep, clinic: LoggedInClinicDep
 ) -> Response:
     if clinic is None:
         return to_login()
     try:
         with db.read() as session:
             subject = own_subject(session, clinic.id, subject_id)
-            report = report_data.visit_report(session, subject, version)
+            report = report_data.visit_report(session, subject, version, _filing(request, clinic, settings))
     except NotFoundError as e:
         return not_found_page(request, e)
     name = f"balance-report-subject{subject_id}-v{version}-{report['visit']['date']}.pdf"
     return Response(
-        report_pdf(report),
+        report_pdf(report, settings.report_font_dirs),
         media_type="application/pdf",
         headers={"Content-Disposition": f'attachment; filename="{name}"'},
     )
+
+
+def _filing(request: Request, clinic: Clinic, settings) -> report_data.Filing:
+    """The clinic's letterhead and the logged-in clinician."""
+    actor = actor_of(request)
+    return report_data.Filing.of(clinic.name, settings, actor.email if actor.user_id is not None else None)
+
+
+# ---- corrections: a visit corrected, withdrawn or restored, a recording withdrawn or restored ---------------
+
+Reason = Annotated[str, Form(max_length=4000)]
+
+
+@router.get("/subjects/{subject_id}/visits/{version}/edit", response_class=HTMLResponse)
+def visit_edit_page(
+    request: Request, subject_id: IdPath, version: IdPath, db: DbDep, clinic: LoggedInClinicDep
+) -> Response:
+    if clinic is None:
+        return to_login()
+    return _edit_page(request, db, clinic, subject_id, version)
+
+
+def _edit_page(
+    request: Request,
+    db: Database,
+    clinic: Clinic,
+    subject_id: int,
+    version: int,
+    values: dict | None = None,
+    errors: dict | None = None,
+    status_code: int = 200,
+) -> Response:
+    try:
+        with db.read() as session:
+            subject = own_subject(session, clinic.id, subject_id)
+            visit = visit_data.visit_of(visit_data.subject_visits(session, subject), version)
+            if visit is None:
+                raise NotFoundError("visit", version)
+            row = _visit_row(visit, None)
+            public = SubjectPublic.model_validate(subject)
+    except NotFoundError as e:
+        return not_found_page(request, e)
+    errors = errors or {}
+    typed = {"visit_date": row["date"], "visit_note": row["note"] or "", "reason": ""} | (values or {})
+    summary = "; ".join(errors.values()) if errors else ""
+    return render(
+        request, "visit_edit.html", status_code, subject=public, v=row, values=typed, errors=errors, error=summary
+    )
+
+
+@router.post("/subjects/{subject_id}/visits/{version}/edit", response_class=HTMLResponse)
+async def correct_visit(
+    request: Request,
+    subject_id: IdPath,
+    version: IdPath,
+    db: DbDep,
+    clinic: LoggedInClinicDep,
+    visit_date: Annotated[str, Form(max_length=40)] = "",
+    visit_note: Annotated[str, Form(max_length=20_000)] = "",
+    reason: Reason = "",
+) -> Response:
+    """Correct the visit's date and note, with the reason (the values replaced stay in the record history)."""
+    if clinic is None:
+        return to_login()
+    values = {"visit_date": visit_date, "visit_note": visit_note, "reason": reason}
+    data = {"visit_date": visit_date.strip() or None, "visit_note": visit_note, "reason": reason.strip()}
+    try:
+        body = VisitCorrection.model_validate(data, strict=False)
+        await run_in_threadpool(_change, db, clinic, subject_id, version, "correct", body, actor_of(request))
+    except ValidationError as e:
+        return _edit_page(request, db, clinic, subject_id, version, values, subject_form.messages(e), 422)
+    except InputError as e:
+        return _edit_page(request, db, clinic, subject_id, version, values, {e.field: str(e)}, 422)
+    except NotFoundError as e:
+        return not_found_page(request, e)
+    return done(f"/subjects/{subject_id}/visits", "visit-corrected")
+
+
+@router.post("/subjects/{subject_id}/visits/{version}/{action}", response_class=HTMLResponse)
+async def withdraw_or_restore_visit(
+    request: Request,
+    subject_id: IdPath,
+    version: IdPath,
+    action: str,
+    db: DbDep,
+    clinic: LoggedInClinicDep,
+    reason: Reason = "",
+) -> Response:
+    """action: withdraw or restore the visit, with the reason."""
+    return await _withdrawal(request, db, clinic, subject_id, version, f"{action}-visit", reason, version)
+
+
+@router.post("/subjects/{subject_id}/recordings/{recording_id}/{action}", response_class=HTMLResponse)
+async def withdraw_or_restore_recording(
+    request: Request,
+    subject_id: IdPath,
+    recording_id: IdPath,
+    action: str,
+    db: DbDep,
+    clinic: LoggedInClinicDep,
+    reason: Reason = "",
+    visit: Annotated[int, Form(ge=1, le=1_000_000)] = 1,
+) -> Response:
+    """action: withdraw or restore the recording, with the reason; errors are shown on its visit's page."""
+    return await _withdrawal(request, db, clinic, subject_id, recording_id, f"{action}-recording", reason, visit)
+
+
+async def _withdrawal(
+    request: Request, db: Database, clinic: Clinic | None, subject_id: int, key: int, what: str, reason: str, visit: int
+) -> Response:
+    if clinic is None:
+        return to_login()
+    if what not in WITHDRAWALS:
+        return not_found_page(request, NotFoundError("page", request.url.path))
+    try:
+        body = Withdrawal.model_validate({"reason": reason.strip()}, strict=False)
+        await run_in_threadpool(_change, db, clinic, subject_id, key, what, body, actor_of(request))
+    except ValidationError:
+        errors = {"reason": "reason: required, 1 to 2000 characters: say why (it is kept in the record history)"}
+        return _edit_page(request, db, clinic, subject_id, visit, {"reason": reason}, errors, 422)
+    except InputError as e:
+        return _edit_page(request, db, clinic, subject_id, visit, {"reason": reason}, {e.field: str(e)}, 422)
+    except NotFoundError as e:
+        return not_found_page(request, e)
+    return done(f"/subjects/{subject_id}/visits", WITHDRAWALS[what][1])
+
+
+WITHDRAWALS = {
+    "withdraw-visit": (visit_data.withdraw_visit, "visit-withdrawn"),
+    "restore-visit": (visit_data.restore_visit, "visit-restored"),
+    "withdraw-recording": (visit_data.withdraw_recording, "recording-withdrawn"),
+    "restore-recording": (visit_data.restore_recording, "recording-restored"),
+}
+"""form action -> (the service's change, the confirmation shown after it)."""
+
+
+def _change(db: Database, clinic: Clinic, subject_id: int, key: int, what: str, body, actor: Actor) -> None:
+    with db.write() as session:
+        subject = own_subject(session, clinic.id, subject_id)
+        if what == "correct":
+            visit_data.correct_visit(session, subject, key, body, actor)
+        else:
+            WITHDRAWALS[what][0](session, subject, key, body.reason, actor)

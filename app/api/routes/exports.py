@@ -1,4 +1,5 @@
-"""GET /api/v1/regions.geojson: a clinic's regions (and the references) as one GeoJSON FeatureCollection."""
+"""Exports: GET /api/v1/regions.geojson, a clinic's regions (and the references) as one GeoJSON
+FeatureCollection; GET /api/v1/subjects/{id}/visits/{n}/fhir, a visit as a FHIR R4 Bundle."""
 
 from __future__ import annotations
 
@@ -9,11 +10,17 @@ from fastapi.responses import JSONResponse
 from pydantic import Field
 from sqlalchemy import or_, select
 
-from app.api.deps import ClinicDep, DbDep, PageDep
+from app.api.deps import CallerDep, ClinicDep, DbDep, IdPath, PageDep, SettingsDep
 from app.formats.regions_geojson import MEDIA_TYPE, POLYGONS, feature_collection
 from app.models.schemas import ID_MAX
 from app.models.tables import Region
 from app.services import regions as views
+from app.services import report as report_data
+from app.services.fhir_bundle import visit_bundle
+from app.services.report_pdf import report_pdf
+from app.services.subjects import own_subject
+
+FHIR_MEDIA_TYPE = "application/fhir+json"
 
 router = APIRouter(tags=["exports"])
 
@@ -47,3 +54,23 @@ def regions_geojson(
             regions = list(session.scalars(query))
         body = feature_collection(regions, polygons)
     return JSONResponse(body, media_type=MEDIA_TYPE)
+
+
+@router.get(
+    "/subjects/{subject_id}/visits/{version}/fhir",
+    responses={200: {"content": {FHIR_MEDIA_TYPE: {}}}, 404: {"description": "no such subject or visit"}},
+)
+def visit_fhir(
+    subject_id: IdPath, version: IdPath, clinic: ClinicDep, caller: CallerDep, db: DbDep, settings: SettingsDep
+) -> JSONResponse:
+    """The visit as a FHIR R4 Bundle (type collection): Patient (the clinic's label as identifier, birth date,
+    gender), an Observation per figure (PBR area in m*m/s and % of the matched reference, zero-velocity reaches in
+    cm, each recording's time inside, minimum margin and first exit, height and mass), a DiagnosticReport whose
+    conclusion is the reading and whose presentedForm is the report's PDF, and a Provenance per change of the
+    visit's record history. Withdrawn recordings are left out; a withdrawn visit's report is 'amended'."""
+    filing = report_data.Filing.of(clinic.name, settings, caller.email)
+    with db.read() as session:
+        subject = own_subject(session, clinic.id, subject_id)
+        report = report_data.visit_report(session, subject, version, filing)
+    pdf = report_pdf(report, settings.report_font_dirs)
+    return JSONResponse(visit_bundle(report, pdf, clinic.id), media_type=FHIR_MEDIA_TYPE)

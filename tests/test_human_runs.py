@@ -36,7 +36,7 @@ SMALL = Body(1.60, 55.0, "female")
 HUMAN = EnvConfig(body=Body(), latency_ms=99.0, start="unexpected")
 """The clinic's human model at its defaults: the paper-size body, 99 ms, the unexpected start."""
 TINY = AdaptiveConfig(rays=4, rounds=2, extra_rays=0)  # 9 trials: the centre, 4 rays x 2 rounds
-STATES = np.array([[0.05, 0.0], [0.12, 0.1], [-0.02, -0.1], [0.2, 0.3]])
+STATES = np.array([[0.1, 0.0], [0.12, 0.1], [-0.02, -0.1], [0.2, 0.3]])
 
 
 @pytest.fixture(scope="module")

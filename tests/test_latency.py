@@ -174,3 +174,37 @@ def test_the_classical_controller_recovers_from_a_small_lean_at_150_ms(predictor
     assert controller.predicts == predictor
     batch = run_trials(controller, np.array([[0.06, 0.0], [0.13, 0.0], [0.10, -0.2]]), n_envs=3)
     assert batch.success.all()
+
+
+def _excitations_over_control_steps(config: EnvConfig, steps: int) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The starting activations of one environment and its excitations after each control step, driven
+    towards targets far from the posture (a response would change every muscle's excitation at once)."""
+    env = BatchedBalanceEnv(1, config, seed=0)
+    env.reset(initial_ankle=np.array([[0.02, 0.0]]))
+    start = env.activation[0].copy()
+    far = np.asarray(config.target_posture) + np.array([0.2, -0.3, 0.15])
+    seen = []
+    for _ in range(steps):
+        env.step(far[None])
+        seen.append(env.excitation[0].copy())
+    return start, seen
+
+
+def test_an_unexpected_start_holds_the_excitations_until_the_latency_has_passed():
+    # 99 ms at 600 Hz rounds to 59 physics steps: held through control steps 1-2 (40 steps), not 3 (60)
+    config = EnvConfig(latency_ms=99.0, start="unexpected")
+    start, seen = _excitations_over_control_steps(config, 3)
+    assert delay_steps(np.array([99.0]), 1 / 600)[0][0] == 59
+    np.testing.assert_array_equal(seen[0], start)
+    np.testing.assert_array_equal(seen[1], start)
+    assert np.abs(seen[2] - start).max() > 0.05
+
+
+def test_without_the_onset_hold_or_with_anticipation_the_controller_acts_at_once():
+    for config in (
+        EnvConfig(latency_ms=99.0, start="unexpected", response_onset=False),
+        EnvConfig(latency_ms=99.0, start="anticipated"),
+        EnvConfig(start="unexpected"),  # no latency: nothing to wait for
+    ):
+        start, seen = _excitations_over_control_steps(config, 1)
+        assert np.abs(seen[0] - start).max() > 0.05, config

@@ -69,6 +69,20 @@ def test_coverage_says_which_patients_are_an_extrapolation(profile, covered):
     assert ProfileDistribution().covers(profile) is covered
 
 
+def test_a_distribution_may_draw_subjects_stronger_than_the_norm_and_covers_them():
+    d = ProfileDistribution(strength_max=1.2)
+    strength, _, _ = d.sample(np.random.default_rng(0), 4000)
+    assert 1.15 < strength.max() <= 1.2
+    assert (strength > 1.0).any(axis=1).mean() > 0.05
+    assert d.covers(MuscleProfile(strength=1.2)) and not d.covers(MuscleProfile(strength=1.25))
+    assert not ProfileDistribution().covers(MuscleProfile(strength=1.1))
+    # the default keeps earlier trainings' draws
+    np.testing.assert_array_equal(
+        ProfileDistribution().sample(np.random.default_rng(3), 50)[0],
+        ProfileDistribution(strength_max=1.0).sample(np.random.default_rng(3), 50)[0],
+    )
+
+
 def test_one_weak_environment_in_a_batch_moves_exactly_as_a_batch_of_weak_ones():
     """Per-environment muscles: the kernels read each environment's own row."""
     weak = MuscleProfile(side_strength={"l": 0.4}, tau_act_scale=1.5, tau_deact_scale=1.5)

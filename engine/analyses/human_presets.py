@@ -52,12 +52,21 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m engine.analyses.human_presets", description=__doc__.split("\n")[0])
     parser.add_argument("--out", required=True, type=Path, help="the JSON to write")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--controller", help="a controller directory (default: the LQR on the human model)")
+    parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
-    with tempfile.TemporaryDirectory() as directory:
-        spec = Path(directory) / "lqr_human"
-        save_classical_controller(spec, LQRController(HUMAN_DEFAULTS))
-        regions = preset_regions(str(spec), workers=args.workers)
-    about = "adaptive regions (seed 0) of the LQR on the human model at its defaults (engine.analyses.human_presets)"
+    if args.controller:
+        regions = preset_regions(args.controller, seed=args.seed, workers=args.workers)
+        about = f"adaptive regions (seed {args.seed}) of {args.controller} (engine.analyses.human_presets)"
+    else:
+        with tempfile.TemporaryDirectory() as directory:
+            spec = Path(directory) / "lqr_human"
+            save_classical_controller(spec, LQRController(HUMAN_DEFAULTS))
+            regions = preset_regions(str(spec), seed=args.seed, workers=args.workers)
+        about = (
+            f"adaptive regions (seed {args.seed}) of the LQR on the human model at its defaults "
+            "(engine.analyses.human_presets)"
+        )
     args.out.write_text(json.dumps({"about": about, "regions": regions}, indent=1) + "\n")
     return 0
 

@@ -17,6 +17,7 @@ from pathlib import Path
 from engine.control.controller import load_controller
 from engine.control.policy import PPOConfig
 from engine.learn.config import TrainConfig
+from engine.learn.distill import clinic_profiles
 from engine.learn.train import train
 from engine.sim.config import EnvConfig
 from engine.sim.human.body import Body
@@ -89,7 +90,43 @@ def human_recipe(root: Path = Path("trained")) -> Recipe:
     return Recipe(config, PPOConfig(min_std=0.09), env_config, profiles, validation, start)
 
 
-RECIPES = {"human": human_recipe}
+PRESET_VALIDATION = (
+    ("healthy", MuscleProfile()),
+    ("all50", MuscleProfile(strength=0.5)),
+    ("left70", MuscleProfile(side_strength={"l": 0.7})),
+    ("plantarflexors50", MuscleProfile(muscle_strength={"soleus": 0.5, "gastroc": 0.5})),
+    ("latency200", MuscleProfile(latency_ms=OLDER_LATENCY_MS)),
+    ("activation_x2", MuscleProfile(tau_act_scale=2.0, tau_deact_scale=2.0)),
+)
+"""Validation profiles of the clinic's controller: the section-5 presets it can stand with."""
+
+
+def clinic_recipe(root: Path = Path("trained")) -> Recipe:
+    """PPO fine-tuning of the distilled clinic controller (engine.learn.distill) over the clinic's parameter
+    space, keeping the networks of the best mean validation success (the distilled ones, when no later
+    iteration beats them)."""
+    start = root / "experiments" / "clinic_distilled"
+    env_config = load_controller(start).env_config
+    config = TrainConfig(
+        method=1,
+        iterations=200,
+        workers=2,
+        envs_per_worker=16,
+        seed=0,
+        checkpoint_every=10,
+        validate_every=10,
+        validation_trials=60,
+        validation_score="mean",
+        policy_average=0.9,
+        patient_profiles=True,
+        mcn_steps_per_iteration=20,
+        init_std=0.1,
+    )
+    ppo = PPOConfig(min_std=0.05, learning_rate=3e-5)
+    return Recipe(config, ppo, env_config, clinic_profiles(), PRESET_VALIDATION, start)
+
+
+RECIPES = {"human": human_recipe, "clinic": clinic_recipe}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -31,8 +31,7 @@ def protocol_env(controller: Controller, n: int, muscles: MuscleParameters | Non
 
 def hold_muscles(env: BatchedBalanceEnv, activation: np.ndarray) -> None:
     """Start every environment's muscles at these activations (N, 18), not at the first excitations."""
-    env.activation[:] = activation
-    env.fresh[:] = False
+    env.start_unexpectedly(np.arange(env.n_envs), activation)
 
 
 def run_to_end(env: BatchedBalanceEnv, controller: Controller) -> np.ndarray:

@@ -30,7 +30,7 @@ from engine.model.pelvis import pelvis_pitch
 from engine.model.world import WorldViews, load_world, mass_matrix_gather, world_views
 from engine.sim.config import EnvConfig, action_dim, observation_dim
 from engine.sim.coordination import Coordinator, ExactCoordinator
-from engine.sim.latency import check_latency
+from engine.sim.latency import check_latency, delay_steps
 from engine.sim.muscles import MuscleParameters
 from engine.sim.profiles import ProfileDistribution, profile_features
 from engine.sim.rewards import reward_terms
@@ -138,6 +138,10 @@ class BatchedBalanceEnv:
         self.desired_torque = np.zeros((n, 6))
         self.muscle_torque = np.zeros((n, 6))
         self.fresh = np.ones(n, dtype=bool)  # first physics step after reset: activation := excitation
+        self.onset_steps = np.zeros(n, dtype=np.int64)
+        """(N,) physics steps left before the response to an unexpected start begins (EnvConfig.response_onset);
+        until then the excitations stay at `held_excitation`."""
+        self.held_excitation = np.zeros((n, nt))
         self.alive = np.zeros(n, dtype=bool)
         self.reason = np.zeros(n, dtype=int)
         self.control_step = np.zeros(n, dtype=int)
@@ -219,9 +223,6 @@ class BatchedBalanceEnv:
         self.activation[ids] = 0.0
         self.step_activation[ids] = 0.0
         self.fresh[ids] = True
-        if initial_activation is not None:
-            self.activation[ids] = np.asarray(initial_activation, dtype=float).reshape(ids.size, -1)
-            self.fresh[ids] = False
         self.alive[ids] = True
         self.reason[ids] = 0
         self.control_step[ids] = 0
@@ -233,10 +234,23 @@ class BatchedBalanceEnv:
         self.coordinator.reset(mask)
         if self.senses is not None:
             self.senses.fill(ids, self.sensors, self._pd_positions, self.qvel)
-        if initial_activation is None and self.config.start == "unexpected" and ids.size:
-            self.activation[ids] = self.quiet_stance_activations(ids)
-            self.fresh[ids] = False
+        self.onset_steps[ids] = 0
+        if initial_activation is not None:
+            self.start_unexpectedly(ids, np.asarray(initial_activation, dtype=float).reshape(ids.size, -1))
+        elif self.config.start == "unexpected" and ids.size:
+            self.start_unexpectedly(ids, self.quiet_stance_activations(ids))
         return self.observation()
+
+    def start_unexpectedly(self, ids: np.ndarray, activation: np.ndarray) -> None:
+        """Start just-reset environments `ids` with their muscles at these activations (k, 18), as an
+        unexpected perturbation finds them, instead of at the first excitations (the paper's anticipation).
+        Under EnvConfig.response_onset they hold them for their latency (rounded to physics steps as the
+        delay lines round it)."""
+        self.activation[ids] = activation
+        self.fresh[ids] = False
+        if self.config.response_onset:
+            self.onset_steps[ids] = delay_steps(self.latency_ms[ids], self.dt)[0]
+            self.held_excitation[ids] = activation
 
     def quiet_stance_activations(self, ids: np.ndarray) -> np.ndarray:
         """(k, 18) the activations that hold the target posture's quiet-stance torques (engine.protocols.
@@ -339,6 +353,11 @@ class BatchedBalanceEnv:
         if log and self.coordination_log is not None:
             self.coordination_log.append((A.astype(np.float32), b.astype(np.float32), tau.astype(np.float32)))
         u = _excitations_for(self.coordinator, A, b, tau, ids, self.n_envs)
+        holding = self.onset_steps[ids] > 0
+        if holding.any():
+            u = np.array(u, dtype=float)  # the coordinator's output may be a view it keeps
+            u[holding] = self.held_excitation[ids[holding]]
+            self.onset_steps[ids[holding]] -= 1
         broken = apply_excitations(
             ids,
             np.ascontiguousarray(u, dtype=float),

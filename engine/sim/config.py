@@ -84,6 +84,12 @@ class EnvConfig:
     """How every reset starts the muscles: anticipated, activations equal the first physics step's excitations
     (the paper); unexpected, at the activations that hold quiet stance (engine.sim.muscle_state), which an
     unexpected perturbation finds them at. The `region` protocol of the human model is the region under it."""
+    response_onset: bool = True
+    """Under a latency, a trial that starts unexpectedly (start = unexpected, or a protocol's initial
+    activations) keeps every muscle's excitation at its starting activation until the latency has passed: the
+    nervous system cannot respond to a perturbation it has not yet sensed (EMG onset 99 +- 13 ms after an
+    unexpected release, Robinovitch et al. 2002). The muscles' force-length-velocity response acts throughout.
+    False: the controller acts from t = 0 on the delayed (pre-filled) senses."""
 
     def __post_init__(self) -> None:
         if self.pelvis_joint not in get_args(PelvisJoint):

@@ -172,7 +172,7 @@ def profile_features(strength: np.ndarray, tau_act_scale: np.ndarray, tau_deact_
 class ProfileDistribution:
     """Random muscle profiles for training one controller over patients. Each component is drawn
     independently with its probability, so that combinations (a weaker side that is also slow) occur:
-    - uniform weakness: every muscle scaled by U(uniform_min, 1);
+    - uniform weakness (or strength): every muscle scaled by U(uniform_min, strength_max);
     - one side weaker: a random side scaled by U(side_min, 1), or by side_min itself with probability
       p_side_at_min (0: hemiplegia);
     - one group weaker: a random MUSCLE_GROUPS group, both sides, scaled by U(group_min, 1);
@@ -206,6 +206,9 @@ class ProfileDistribution:
     latency_max_ms: Annotated[float, Interval(ge=LATENCY_MIN_MS, le=LATENCY_MAX_MS)] = LATENCY_MAX_MS
     latency_base_ms: float = 0.0
     """The latency (ms) of an environment whose latency is not drawn, when p_latency > 0."""
+    strength_max: Annotated[float, Interval(ge=1.0, le=STRENGTH_MAX)] = 1.0
+    """Highest uniform strength scale: a uniform draw is U(uniform_min, strength_max), so subjects stronger
+    than the reference (the norm) occur. 1: no stronger subject (and earlier trainings' draws unchanged)."""
 
     @property
     def draws_latency(self) -> bool:
@@ -221,7 +224,7 @@ class ProfileDistribution:
         strength = np.ones((k, len(SIDES), len(MUSCLE_NAMES)))
         on = lambda p: rng.random(k) < p  # noqa: E731
         uniform = on(self.p_uniform)
-        strength[uniform] *= rng.uniform(self.uniform_min, 1.0, uniform.sum())[:, None, None]
+        strength[uniform] *= rng.uniform(self.uniform_min, self.strength_max, uniform.sum())[:, None, None]
         side = np.flatnonzero(on(self.p_side))
         side_scale = rng.uniform(self.side_min, 1.0, side.size)
         if self.p_side_at_min > 0:  # drawn only when used, so that earlier trainings' draws are unchanged
@@ -236,7 +239,7 @@ class ProfileDistribution:
 
     def covers(self, profile: MuscleProfile, tolerance: float = 1e-6) -> bool:
         """Whether this distribution can draw the profile: one scale for every muscle of the stronger side
-        in [uniform_min, 1] but for one group's further scale in [group_min, 1], the other side that times
+        in [uniform_min, strength_max] but for one group's further scale in [group_min, 1], the other side that times
         a scale in [side_min, 1], equal time-constant scales in [1, tau_max]. A patient outside it is an
         extrapolation of a controller trained on it."""
         if profile.latency_ms is not None and profile.latency_ms != self.latency_base_ms:
@@ -247,7 +250,7 @@ class ProfileDistribution:
         if abs(tau - profile.tau_deact_scale) > tolerance or not 1.0 - tolerance <= tau <= self.tau_max + tolerance:
             return False
         s = profile.strength_vector().reshape(len(SIDES), len(MUSCLE_NAMES))
-        if s.max() > 1.0 + tolerance:
+        if s.max() > self.strength_max + tolerance:
             return False
         strong = s[int(np.argmax(s.sum(axis=1)))]
         weak = s[1 - int(np.argmax(s.sum(axis=1)))]

@@ -1,0 +1,64 @@
+"""Distilling the classical controller into the clinic's learned one (engine.learn.distill): real MuJoCo,
+real LQR teacher, a tiny run."""
+
+from dataclasses import replace
+
+import numpy as np
+import torch
+
+from engine.control.classical import LQRController
+from engine.control.controller import LearnedController, load_controller, profile_adaptation
+from engine.control.policy import ActorCritic, PPOConfig, RunningNorm
+from engine.learn.distill import DistillConfig, Teacher, distill, fit, human_student_config
+from engine.sim.balance_env import BatchedBalanceEnv
+from engine.sim.config import EnvConfig, observation_layout
+from engine.sim.coordination import ExactCoordinator
+from engine.sim.human.body import Body
+from engine.sim.profiles import MuscleProfile
+
+TINY = DistillConfig(rounds=2, envs=4, control_steps=20, epochs=2, mcn_steps=5, bodies=(Body(),))
+
+
+def test_the_teacher_labels_what_the_student_sees_with_the_lqr_of_each_latency():
+    student = human_student_config()
+    env = BatchedBalanceEnv(3, student, ExactCoordinator(), seed=0)
+    env.set_latency(np.arange(3), np.array([99.0, 99.0, 200.0]))
+    obs = env.reset(initial_ankle=np.array([[0.05, 0.1], [0.05, 0.1], [0.05, 0.1]]))
+    assert observation_layout(student)[0] == ("body0", 28)  # the LQR reads the newest body block
+    ppo = PPOConfig()
+    labels = Teacher(Body()).actions(obs, env.latency_ms, student, ppo)
+    for i, latency in enumerate((99.0, 99.0, 200.0)):
+        lqr = LQRController(EnvConfig(body=Body(), latency_ms=latency, start="unexpected"))
+        expected = np.tile(lqr.targets(obs[i : i + 1])[0], 2)
+        np.testing.assert_allclose(np.tile(student.target_posture, 2) + ppo.action_scale * labels[i], expected)
+    assert not np.allclose(labels[0], labels[2])  # the predictor differs with the latency
+
+
+def test_fitting_brings_the_student_to_its_labels():
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(2000, 10))
+    labels = np.tanh(obs[:, :6] @ rng.normal(size=(6, 6)) * 0.3)
+    torch.manual_seed(0)
+    student = ActorCritic(10, 6, (64, 64))
+    norm = RunningNorm(10)
+    norm.update(obs)
+    before = float(
+        ((student.policy(torch.as_tensor(norm(obs), dtype=torch.float32)).detach().numpy() - labels) ** 2).mean()
+    )
+    after = fit(student, norm, obs, labels, replace(TINY, epochs=30), rng)
+    assert after < 0.2 * before
+
+
+def test_a_tiny_distillation_ships_a_profile_conditioned_human_model_controller(tmp_path):
+    metadata = distill(tmp_path / "clinic", TINY, log=lambda _: None)
+    controller = load_controller(tmp_path / "clinic")
+    assert isinstance(controller, LearnedController)
+    assert controller.env_config.body == Body() and controller.env_config.latency_ms == 99.0
+    assert controller.env_config.profile_observation and controller.env_config.latency_observation
+    assert controller.mcn.config.hidden == (256, 128)
+    assert metadata["model"] == "human" and len(metadata["rounds"]) == 2
+    assert metadata["rounds"][1]["samples"] == 2 * 4 * 20 or metadata["rounds"][1]["samples"] < 2 * 4 * 20
+    assert profile_adaptation(tmp_path / "clinic", MuscleProfile(strength=1.2, latency_ms=200)) == (
+        "within its training range"
+    )
+    assert profile_adaptation(tmp_path / "clinic", MuscleProfile(strength=1.3)) == "extrapolation"

@@ -4,8 +4,8 @@ controller's balance region starts to shrink (issue 32, section 6).
 Pai and Patton's one-link model ("Center of mass velocity-position predictions for balance control", J
 Biomech 30:347-354) keeps its feasible region until the dorsiflexors lose about 51% of their strength or the
 plantarflexors about 35% (../shared/notes/human-balance-data.md). Here each group (both sides) is scaled down
-step by step and the adaptive region measured; a group "binds" at the first scale whose area or either
-zero-velocity reach falls by more than `SHRINK` of the healthy region's.
+step by step and the adaptive region measured; a group "binds" at the first scale whose area or
+zero-velocity length falls by more than `SHRINK` of the healthy region's.
 
 `python -m engine.analyses.weakness_thresholds --controller C --out docs/data/weakness-thresholds.json`
 """
@@ -48,16 +48,27 @@ def region_figures(controller: str, profile: MuscleProfile, seed: int, workers: 
 
 
 def shrinks(figures: dict, healthy: dict, shrink: float = SHRINK) -> bool:
-    """Whether a region is smaller than the healthy one by more than `shrink` in area or a reach."""
+    """Whether a region is smaller than the healthy one by more than `shrink` in area or in the length of its
+    zero-velocity cut (forward minus backward reach: the backward reach alone sits near the ankle, where a
+    share of it means nothing)."""
     if "error" in figures or figures.get("area") is None:
         return True
     if figures["area"] < (1 - shrink) * healthy["area"]:
         return True
-    for key in ("forward_m", "backward_m"):
-        h, f = healthy.get(key), figures.get(key)
-        if h is not None and f is not None and abs(f) < (1 - shrink) * abs(h):
-            return True
-    return False
+    return _length(figures) < (1 - shrink) * _length(healthy)
+
+
+def _length(figures: dict) -> float:
+    forward, backward = figures.get("forward_m"), figures.get("backward_m")
+    return 0.0 if forward is None or backward is None else forward - backward
+
+
+def first_shrinking_scale(by_scale: dict[str, dict], healthy: dict) -> float | None:
+    """The highest scale (of by_scale's, keyed by str(scale)) whose region shrinks (None: none does)."""
+    for scale in sorted((float(k) for k in by_scale), reverse=True):
+        if scale < 1.0 and shrinks(by_scale[str(scale)], healthy):
+            return scale
+    return None
 
 
 def thresholds(controller: str, seed: int = 0, workers: int = 2, scales=SCALES) -> dict:
@@ -65,18 +76,15 @@ def thresholds(controller: str, seed: int = 0, workers: int = 2, scales=SCALES) 
     healthy = region_figures(controller, MuscleProfile(), seed, workers)
     out: dict = {"healthy": healthy, "shrink": SHRINK, "groups": {}}
     for group in GROUPS:
-        rows = {}
-        binds = None
-        for scale in scales:
-            if scale == 1.0:
-                rows[str(scale)] = healthy
-                continue
-            rows[str(scale)] = region_figures(controller, group_profile(group, scale), seed, workers)
-            if binds is None and shrinks(rows[str(scale)], healthy):
-                binds = scale
+        rows = {
+            str(scale): healthy
+            if scale == 1.0
+            else region_figures(controller, group_profile(group, scale), seed, workers)
+            for scale in scales
+        }
         out["groups"][group] = {
             "by_scale": rows,
-            "first_shrinking_scale": binds,
+            "first_shrinking_scale": first_shrinking_scale(rows, healthy),
             "pai_patton_loss": PAI_PATTON_LOSS[group],
         }
     return out

@@ -39,11 +39,12 @@ from engine.learn.mcn_training import CoordinationBuffer, tracking_error, train_
 from engine.model.constants import physics_hz
 from engine.provenance import git_commit
 from engine.sim.balance_env import SUCCESS_REASONS, BatchedBalanceEnv
-from engine.sim.config import EnvConfig, action_dim, model_record, observation_dim
+from engine.sim.config import EnvConfig, action_dim, model_record, observation_block, observation_dim
 from engine.sim.coordination import ExactCoordinator, MCNConfig, MuscleCoordinationNet
 from engine.sim.human.body import Body
 from engine.sim.latency import HUMAN_LATENCY_MS, LATENCY_MAX_MS, LATENCY_MIN_MS, delay_steps
 from engine.sim.profiles import ProfileDistribution
+from engine.sim.rsi import InitialStateDistribution
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,11 @@ class DistillConfig:
     """Control steps each environment runs a round (episodes restart as they end): 10 s at 30 Hz."""
     episode_seconds: float = 5.0
     """Episode length while collecting: the recovery is in the first seconds, quiet standing after."""
+    initial_state: InitialStateDistribution = field(
+        default_factory=lambda: InitialStateDistribution(angle_sd=0.08, velocity_sd=0.3)
+    )
+    """Where collected episodes start: leans and velocities both ways, so that the data cover a region's
+    states (the paper's method 1 starts at rest only)."""
     teacher_decay: float = 0.5
     """beta: the share of episodes the teacher drives in round r is beta^r (all of them in round 0)."""
     epochs: int = 20
@@ -182,14 +188,27 @@ def collect(
 
 
 def fit(
-    student: ActorCritic, norm: RunningNorm, obs: np.ndarray, labels: np.ndarray, config: DistillConfig, rng
+    student: ActorCritic,
+    norm: RunningNorm,
+    obs: np.ndarray,
+    labels: np.ndarray,
+    config: DistillConfig,
+    rng: np.random.Generator,
+    blind: slice | None = None,
 ) -> float:
-    """Fit the student's mean action to the labels: obs (K, d), labels (K, 6); returns the last epoch's MSE."""
+    """Fit the student's mean action to the labels: obs (K, d), labels (K, 6); returns the last epoch's MSE.
+
+    blind: observation columns the teacher does not read (the muscle profile: the LQR's targets do not depend
+    on it). Each epoch shuffles them across samples, so that the student learns its labels do not depend on
+    them either; without it, the profile (constant over an episode) lets the network tell episodes apart and
+    learn their trajectories instead (0.13 of 150 states at 70% strength against the LQR's 0.25)."""
     optimiser = torch.optim.Adam(student.policy.parameters(), lr=config.learning_rate)
     x = torch.as_tensor(norm(obs), dtype=torch.float32)
     y = torch.as_tensor(labels, dtype=torch.float32)
     loss_sum = 0.0
     for _ in range(config.epochs):
+        if blind is not None:
+            x[:, blind] = x[torch.as_tensor(rng.permutation(len(x))), blind]
         order = torch.as_tensor(rng.permutation(len(x)))
         loss_sum, batches = 0.0, 0
         for start in range(0, len(x), config.minibatch):
@@ -220,7 +239,9 @@ def distill(out: Path, config: DistillConfig = DistillConfig(), log=print) -> di
     envs = [
         BatchedBalanceEnv(
             config.envs,
-            replace(human_student_config(b), episode_seconds=config.episode_seconds),
+            replace(
+                human_student_config(b), episode_seconds=config.episode_seconds, initial_state=config.initial_state
+            ),
             ExactCoordinator(),
             seed=config.seed + k,
             profiles=profiles,
@@ -228,6 +249,7 @@ def distill(out: Path, config: DistillConfig = DistillConfig(), log=print) -> di
         for k, b in enumerate(config.bodies)
     ]
     teachers = [Teacher(b) for b in config.bodies]
+    profile_columns = observation_block(shipped, "profile")
     all_obs: list[np.ndarray] = []
     all_labels: list[np.ndarray] = []
     rows: list[dict] = []
@@ -248,7 +270,7 @@ def distill(out: Path, config: DistillConfig = DistillConfig(), log=print) -> di
                 totals[who][1] += outcomes[who][1]
         if r == 0:
             norm.update(np.concatenate(all_obs))
-        loss = fit(student, norm, np.concatenate(all_obs), np.concatenate(all_labels), config, rng)
+        loss = fit(student, norm, np.concatenate(all_obs), np.concatenate(all_labels), config, rng, profile_columns)
         mcn_loss = train_mcn(mcn, mcn_optimiser, buffer, config.mcn_steps, 256, rng, mirror=True)
         row = {
             "round": r,

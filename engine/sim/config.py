@@ -134,6 +134,16 @@ def observation_layout(config: EnvConfig) -> tuple[tuple[str, int], ...]:
     return tuple(blocks)
 
 
+def observation_block(config: EnvConfig, name: str) -> slice:
+    """The columns of one block of the observation (engine.sim.config.observation_layout)."""
+    start = 0
+    for block, size in observation_layout(config):
+        if block == name:
+            return slice(start, start + size)
+        start += size
+    raise KeyError(f"no {name!r} block in the observation")
+
+
 def observation_dim(config: EnvConfig) -> int:
     """The size of observation_layout's blocks together."""
     return sum(size for _, size in observation_layout(config))

@@ -49,6 +49,8 @@ def raw_rollout_throughput(batch: int = 128, steps: int = 600, threads: int = 1,
 COORDINATORS = {
     "mcn": "MCN-sized MLP 512-256-256 (untrained), first layer over the inputs that can be nonzero",
     "mcn-all-inputs": "MCN-sized MLP 512-256-256 (untrained), first layer over all 120 inputs",
+    "mcn-small": "the clinic controller's MLP 256-128 (untrained; engine.learn.distill), first layer over the "
+    "inputs that can be nonzero",
     "exact": "exact bounded LSQ",
 }
 """`balance bench sim --coordinator` choices: the muscle coordination of the closed loop."""
@@ -61,11 +63,13 @@ def closed_loop_throughput(n_envs: int = 64, seconds: float = 5.0, coordinator: 
     import torch
 
     from engine.sim.balance_env import BatchedBalanceEnv
-    from engine.sim.coordination import ExactCoordinator, MuscleCoordinationNet, NetworkCoordinator
+    from engine.sim.coordination import ExactCoordinator, MCNConfig, MuscleCoordinationNet, NetworkCoordinator
 
     torch.manual_seed(seed)
     if coordinator == "exact":
         coord = ExactCoordinator()
+    elif coordinator == "mcn-small":
+        coord = NetworkCoordinator(MuscleCoordinationNet(MCNConfig(hidden=(256, 128))), moment_support())
     else:  # mcn-all-inputs: the first layer over all 120 inputs, the zero ones included
         coord = NetworkCoordinator(MuscleCoordinationNet(), moment_support() if coordinator == "mcn" else None)
     env = BatchedBalanceEnv(n_envs, coordinator=coord, seed=seed)

@@ -121,6 +121,10 @@ def alive(pid: int) -> bool:
 SHIPPED_METHOD1 = ROOT / "trained" / "method1"
 
 
+LEARNED_CLINIC_CONTROLLER = "clinic"
+"""The human model's learned profile-conditioned controller (docs/clinic-controller.md)."""
+
+
 def shipped_dir(root: Path, conditioned: bool) -> Path:
     """A trained/ directory of method1 and, if `conditioned`, the profile-conditioned controller (the
     repository's, linked): a deployment with or without it."""
@@ -128,6 +132,7 @@ def shipped_dir(root: Path, conditioned: bool) -> Path:
 
     root.mkdir(parents=True, exist_ok=True)
     (root / "method1").symlink_to(SHIPPED_METHOD1, target_is_directory=True)
-    if conditioned:
-        (root / SUBJECT_CONTROLLER).symlink_to(ROOT / "trained" / SUBJECT_CONTROLLER, target_is_directory=True)
+    if conditioned:  # the subjects' default and the learned profile-conditioned controller of the human model
+        for name in dict.fromkeys((SUBJECT_CONTROLLER, LEARNED_CLINIC_CONTROLLER)):
+            (root / name).symlink_to(ROOT / "trained" / name, target_is_directory=True)
     return root

@@ -23,6 +23,7 @@ from service_fixtures import (
 from sqlalchemy import delete, func, select
 
 from app.bootstrap import ensure_matched_references
+from app.core.config import SUBJECT_CONTROLLER
 from app.core.lookups import LookupCache
 from app.jobs.results import store_outcome
 from app.main import create_app
@@ -237,7 +238,7 @@ def test_job_validation(service):
     assert evaluate["allowed"] == "[1, 100000]" and region.json()["detail"][0]["allowed"] == "[10, 100000]"
     unknown = client.post("/api/v1/jobs", json={"kind": "evaluate", "controller": "nope"}, headers=h).json()
     assert unknown["detail"][0]["msg"] == "controller: unknown controller 'nope'"
-    assert unknown["detail"][0]["allowed"] == "one of: adaptive, baseline, method1, method2, method3"
+    assert unknown["detail"][0]["allowed"] == "one of: adaptive, baseline, clinic, human_lqr, method1, method2, method3"
     assert counts(db) == before
 
 
@@ -262,7 +263,7 @@ def test_job_defaults_come_from_the_engine_configs(service):
         == {k: getattr(AdaptiveConfig(), k) for k in ("rays", "rounds", "extra_rays")}
     )
     # A subject's job runs the shipped conditioned controller (the fallback is in test_subject_controller).
-    assert (region["controller"], region["controller_choice"]) == ("adaptive", "conditioned")
+    assert (region["controller"], region["controller_choice"]) == (SUBJECT_CONTROLLER, "conditioned")
     assert "controller_path" not in region
     schema = client.get("/openapi.json").json()["components"]["schemas"]
     assert schema["AdaptiveParams"]["properties"]["rays"]["description"].startswith("Directions of the first pass")

@@ -16,7 +16,7 @@ from engine.sim.coordination import ExactCoordinator
 from engine.sim.human.body import Body
 from engine.sim.profiles import MuscleProfile
 
-TINY = DistillConfig(rounds=2, envs=4, control_steps=20, epochs=2, mcn_steps=5, bodies=(Body(),))
+TINY = DistillConfig(rounds=2, envs=4, control_steps=10, epochs=2, mcn_steps=5, bodies=(Body(),))
 
 
 def test_the_teacher_labels_what_the_student_sees_with_the_lqr_of_each_latency():
@@ -57,8 +57,20 @@ def test_a_tiny_distillation_ships_a_profile_conditioned_human_model_controller(
     assert controller.env_config.profile_observation and controller.env_config.latency_observation
     assert controller.mcn.config.hidden == (256, 128)
     assert metadata["model"] == "human" and len(metadata["rounds"]) == 2
-    assert metadata["rounds"][1]["samples"] == 2 * 4 * 20 or metadata["rounds"][1]["samples"] < 2 * 4 * 20
+    samples = [row["samples"] for row in metadata["rounds"]]  # every live step so far, both rounds' data kept
+    assert 0 < samples[0] < samples[1] <= 2 * 4 * 10
     assert profile_adaptation(tmp_path / "clinic", MuscleProfile(strength=1.2, latency_ms=200)) == (
         "within its training range"
     )
     assert profile_adaptation(tmp_path / "clinic", MuscleProfile(strength=1.3)) == "extrapolation"
+
+
+def test_a_distillation_goes_on_from_an_earlier_one(tmp_path):
+    distill(tmp_path / "first", TINY, log=lambda _: None)
+    first = load_controller(tmp_path / "first")
+    metadata = distill(tmp_path / "more", replace(TINY, rounds=1), log=lambda _: None, init_from=tmp_path / "first")
+    assert [row["round"] for row in metadata["rounds"]] == [0, 1, 2]
+    assert metadata["init_from"] == str(tmp_path / "first")
+    more = load_controller(tmp_path / "more")
+    np.testing.assert_array_equal(more.norm.mean, first.norm.mean)  # the normaliser is kept
+    assert more.mcn.config == first.mcn.config

@@ -1,6 +1,6 @@
-"""A subject's jobs run the profile-conditioned controller, and its regions say how that controller relates to
-the patient's muscles: over a real SQLite file, with the shipped trained/adaptive and, for the regions, a real
-worker process."""
+"""A subject's jobs run the subjects' controller, and its regions say how that controller relates to the
+patient's muscles: over a real SQLite file, with the shipped trained/human_lqr (the subjects' default) and
+trained/clinic (the learned conditioned one) and, for the regions, a real worker process."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from markupsafe import escape
 from pdf_text import pdf_text
 from service_fixtures import (
     FROZEN_REGIONS,
+    LEARNED_CLINIC_CONTROLLER,
     insert_shipped_region,
     login,
     migrated_database,
@@ -27,7 +28,7 @@ from app.core.config import DEFAULT_CONTROLLER, SUBJECT_CONTROLLER, Settings
 from app.main import create_app
 from engine.provenance import controller_hash
 
-OUTSIDE = {"strength": 1.2}  # stronger than healthy: no patient the controller was trained on (at 1.5 it falls)
+OUTSIDE = {"strength": 1.3}  # stronger than any patient the controller was trained on (it draws up to 1.2)
 COVERED = {"side_strength": {"l": 0.5}}  # one side at half strength: within its training range
 # 5 trials a region: the centre, then 4 rays x 1 round.
 TINY_ADAPTIVE = {"rays": 4, "rounds": 1, "extra_rays": 0}
@@ -78,7 +79,7 @@ def test_a_subjects_jobs_run_the_conditioned_controller_unless_they_name_another
     sid = client.post("/api/v1/subjects", json={"label": "C-1", "profile": COVERED}).json()["id"]
 
     region = job_params(client, {"kind": "region", "subject_id": sid, "trials": 10})
-    assert (region["controller"], region["controller_choice"]) == ("adaptive", "conditioned")
+    assert (region["controller"], region["controller_choice"]) == (SUBJECT_CONTROLLER, "conditioned")
     assert region["controller_sha256"] == conditioned_sha and region["profile"]["side_strength"] == {"l": 0.5}
     named = job_params(client, {"kind": "region", "subject_id": sid, "trials": 10, "controller": "method1"})
     assert (named["controller"], named["controller_choice"], named["controller_sha256"]) == (
@@ -87,7 +88,7 @@ def test_a_subjects_jobs_run_the_conditioned_controller_unless_they_name_another
         method1_sha,
     )
     evaluate = job_params(client, {"kind": "evaluate", "subject_id": sid, "trials": 1})
-    assert (evaluate["controller"], evaluate["controller_choice"]) == ("adaptive", "conditioned")
+    assert (evaluate["controller"], evaluate["controller_choice"]) == (SUBJECT_CONTROLLER, "conditioned")
     healthy = job_params(client, {"kind": "evaluate", "trials": 1})
     assert (healthy["controller"], healthy["controller_choice"], healthy["controller_sha256"]) == (
         "method1",
@@ -97,7 +98,7 @@ def test_a_subjects_jobs_run_the_conditioned_controller_unless_they_name_another
     assert healthy["profile"]["strength"] == 1.0 and healthy["subject_id"] is None
 
     page = client.get(f"/subjects/{sid}").text
-    assert '<option value="adaptive" selected>' in page and '<option value="method1">' in page
+    assert f'<option value="{SUBJECT_CONTROLLER}" selected>' in page and '<option value="method1">' in page
     assert 'id="conditioned-missing"' not in page
 
 
@@ -109,14 +110,16 @@ def test_without_the_conditioned_controller_a_subjects_jobs_fall_back_to_method1
         assert region["controller_sha256"] == controller_hash(settings.trained_dir / "method1")
         evaluate = job_params(client, {"kind": "evaluate", "subject_id": sid})
         assert (evaluate["controller"], evaluate["controller_choice"]) == ("method1", "fallback")
-        named = client.post("/api/v1/jobs", json={"kind": "region", "subject_id": sid, "controller": "adaptive"})
+        named = client.post(
+            "/api/v1/jobs", json={"kind": "region", "subject_id": sid, "controller": SUBJECT_CONTROLLER}
+        )
         assert named.status_code == 422
-        assert named.json()["detail"][0]["msg"] == "controller: unknown controller 'adaptive'"
+        assert named.json()["detail"][0]["msg"] == f"controller: unknown controller {SUBJECT_CONTROLLER!r}"
 
         page = client.get(f"/subjects/{sid}").text
         choices = page.split('id="region-controller">')[1].split("</select>")[0]
-        assert '<option value="method1" selected>' in choices and "adaptive" not in choices
-        assert "The profile-conditioned controller adaptive is not installed here: method1" in page
+        assert '<option value="method1" selected>' in choices and SUBJECT_CONTROLLER not in choices
+        assert f"The subjects' controller {SUBJECT_CONTROLLER} is not installed here: method1" in page
 
 
 def test_a_region_stored_before_the_adaptation_was_recorded_says_nothing_about_it(tmp_path):
@@ -140,9 +143,9 @@ def test_regions_say_whether_the_controller_extrapolates_beyond_its_training_pro
         name: client.post("/api/v1/subjects", json={"label": f"R-{name}", "profile": profile}).json()["id"]
         for name, profile in (("outside", OUTSIDE), ("covered", COVERED))
     }
-    bodies = {
-        "outside": {"subject_id": subjects["outside"]},
-        "covered": {"subject_id": subjects["covered"]},
+    bodies = {  # the learned conditioned controller, named: the subjects' default is the classical one
+        "outside": {"subject_id": subjects["outside"], "controller": LEARNED_CLINIC_CONTROLLER},
+        "covered": {"subject_id": subjects["covered"], "controller": LEARNED_CLINIC_CONTROLLER},
         "method1": {"subject_id": subjects["covered"], "controller": "method1"},
     }
     jobs = {
@@ -163,10 +166,10 @@ def test_regions_say_whether_the_controller_extrapolates_beyond_its_training_pro
     regions = {name: client.get(job["links"]["region"]).json() for name, job in done.items()}
 
     outside, covered, method1 = regions["outside"], regions["covered"], regions["method1"]
-    conditioned_sha = controller_hash(settings.trained_dir / SUBJECT_CONTROLLER)
+    conditioned_sha = controller_hash(settings.trained_dir / LEARNED_CLINIC_CONTROLLER)
     for region, controller, sha, profile in (
-        (outside, "adaptive", conditioned_sha, OUTSIDE),
-        (covered, "adaptive", conditioned_sha, COVERED),
+        (outside, LEARNED_CLINIC_CONTROLLER, conditioned_sha, OUTSIDE),
+        (covered, LEARNED_CLINIC_CONTROLLER, conditioned_sha, COVERED),
         (method1, "method1", controller_hash(settings.trained_dir / "method1"), COVERED),
     ):
         provenance = region["provenance"]
@@ -174,8 +177,7 @@ def test_regions_say_whether_the_controller_extrapolates_beyond_its_training_pro
         assert provenance["controller_sha256"] == sha and provenance["profile_version"] == 1
         assert provenance["profile"] | profile == provenance["profile"]  # the subject's profile, as given
         assert region["figures"]["trials"] == 5 and region["br_area"] > 0  # computed, never refused
-    assert outside["provenance"]["controller_choice"] == covered["provenance"]["controller_choice"] == "conditioned"
-    assert method1["provenance"]["controller_choice"] == "requested"
+    assert {r["provenance"]["controller_choice"] for r in (outside, covered, method1)} == {"requested"}
 
     assert (outside["profile_adaptation"], outside["extrapolation"]) == ("extrapolation", True)
     assert outside["profile_adaptation"] == outside["provenance"]["profile_adaptation"]
@@ -190,7 +192,8 @@ def test_regions_say_whether_the_controller_extrapolates_beyond_its_training_pro
     page = client.get(f"/subjects/{subjects['outside']}").text
     warning = page.split('class="adaptation-warning warning"')[1].split("</p>")[0]
     assert f'data-region="{outside["id"]}" data-adaptation="extrapolation"' in warning
-    assert f"Region #{outside['id']} (adaptive).</strong> Extrapolation:" in warning and EXTRAPOLATION_WORDS in warning
+    assert f"Region #{outside['id']} ({LEARNED_CLINIC_CONTROLLER}).</strong> Extrapolation:" in warning
+    assert EXTRAPOLATION_WORDS in warning
     covered_page = client.get(f"/subjects/{subjects['covered']}").text
     assert "Extrapolation:" not in covered_page and covered_page.count('class="adaptation-warning warning"') == 1
     assert f"Region #{method1['id']} (method1).</strong> {escape(NOT_ADAPTED_WORDS)}" in covered_page
@@ -204,4 +207,5 @@ def test_regions_say_whether_the_controller_extrapolates_beyond_its_training_pro
     assert 'class="adaptation-warning warning"' in report and EXTRAPOLATION_WORDS in report
     assert "region: controller and profile: extrapolation" in report
     drawn = " ".join(pdf_text(client.get(f"/subjects/{subjects['outside']}/visits/1/report.pdf").content).split())
-    assert f"Region #{outside['id']} (adaptive). Extrapolation:" in drawn and EXTRAPOLATION_WORDS in drawn
+    assert f"Region #{outside['id']} ({LEARNED_CLINIC_CONTROLLER}). Extrapolation:" in drawn
+    assert EXTRAPOLATION_WORDS in drawn

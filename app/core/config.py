@@ -13,10 +13,13 @@ from engine.cluster import ClusterError, RayCluster
 
 DEFAULT_CONTROLLER = "method1"
 """The shipped controller that jobs and pages use unless told otherwise; its healthy region is the reference."""
-SUBJECT_CONTROLLER = "adaptive"
-"""The shipped profile-conditioned controller (trained over a distribution of patient profiles, the profile an
-input): a subject's region and evaluate jobs run it unless they name another; DEFAULT_CONTROLLER where it is
-not installed."""
+SUBJECT_CONTROLLER = "human_lqr"
+"""The controller a subject's region and evaluate jobs run unless they name another (DEFAULT_CONTROLLER where
+it is not installed): the human model's classical controller (the LQR with a state predictor for the latency),
+which drives the subject's own body with gains rebuilt for it. The learned profile-conditioned controller of
+the human model, trained/clinic, is held to it and available by name; it is not the default because its region
+falls short of this one's for bodies it was not trained on (0.69 of it for a 1.62 m, 64 kg woman:
+docs/clinic-controller.md). The paper model's conditioned controller is trained/adaptive."""
 
 
 class Settings(BaseSettings):

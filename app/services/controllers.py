@@ -16,8 +16,9 @@ from engine.provenance import BASELINE, CONTROLLER_FILE, controller_hash
 
 ControllerChoice = Literal["requested", "conditioned", "fallback", "default"]
 """How a region or evaluate job's controller was chosen (job_controller): the request named
-it; a subject's job got the conditioned SUBJECT_CONTROLLER; a subject's job got DEFAULT_CONTROLLER, the
-conditioned one not being installed; a job without a subject got DEFAULT_CONTROLLER."""
+it; a subject's job got SUBJECT_CONTROLLER, the subjects' controller ("conditioned": the name is kept from
+when it was the paper model's profile-conditioned one); a subject's job got DEFAULT_CONTROLLER, that one not
+being installed; a job without a subject got DEFAULT_CONTROLLER."""
 
 
 def _visible(clinic_id: int | None):

@@ -33,11 +33,11 @@ import numpy as np
 import torch
 
 from engine.control.classical import LQRController
-from engine.control.controller import save_controller
+from engine.control.controller import load_mcn, save_controller
 from engine.control.policy import ActorCritic, PPOConfig, RunningNorm
 from engine.learn.mcn_training import CoordinationBuffer, tracking_error, train_mcn
 from engine.model.constants import physics_hz
-from engine.provenance import git_commit
+from engine.provenance import CONTROLLER_FILE, git_commit
 from engine.sim.balance_env import SUCCESS_REASONS, BatchedBalanceEnv
 from engine.sim.config import EnvConfig, action_dim, model_record, observation_block, observation_dim
 from engine.sim.coordination import ExactCoordinator, MCNConfig, MuscleCoordinationNet
@@ -82,6 +82,9 @@ class DistillConfig:
         default_factory=lambda: (Body(), Body(height_m=1.60, mass_kg=55.0, sex="female"), Body(1.95, 100.0))
     )
     """Bodies the runs cycle through, one batch each: the student sees its body's size in the COM heights."""
+    latency_min_ms: float = LATENCY_MIN_MS
+    """The shortest latency drawn while collecting (a continuation may dwell on long latencies, where the
+    predictor's reach is longest); the shipped distribution's range stays clinic_profiles()'s."""
     seed: int = 0
 
 
@@ -222,14 +225,17 @@ def fit(
     return loss_sum
 
 
-def distill(out: Path, config: DistillConfig = DistillConfig(), log=print) -> dict:
-    """Run the distillation into `out`; returns its metadata."""
+def distill(out: Path, config: DistillConfig = DistillConfig(), log=print, init_from: Path | None = None) -> dict:
+    """Run the distillation into `out`; returns its metadata. init_from: a distilled controller to go on
+    from: its networks and normaliser, its rounds counted first (its data are not kept: the new rounds fit on
+    their own data, starting from its weights)."""
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     ppo = PPOConfig(hidden=config.hidden, initial_std=config.student_std, min_std=0.05)
     shipped = human_student_config()
     profiles = clinic_profiles()
+    collected = replace(profiles, latency_min_ms=config.latency_min_ms)
     obs_dim = observation_dim(shipped)
     student = ActorCritic(obs_dim, action_dim(shipped), config.hidden, config.student_std)
     norm = RunningNorm(obs_dim)
@@ -244,17 +250,25 @@ def distill(out: Path, config: DistillConfig = DistillConfig(), log=print) -> di
             ),
             ExactCoordinator(),
             seed=config.seed + k,
-            profiles=profiles,
+            profiles=collected,
         )
         for k, b in enumerate(config.bodies)
     ]
+    previous: list[dict] = []
+    if init_from is not None:
+        saved = torch.load(init_from / CONTROLLER_FILE, weights_only=True)
+        student.load_state_dict(saved["policy"])
+        norm = RunningNorm.from_state_dict(saved["norm"])
+        mcn = load_mcn(saved)
+        mcn_optimiser = torch.optim.Adam(mcn.parameters(), lr=1e-3)
+        previous = json.loads((init_from / "metadata.json").read_text()).get("rounds", [])
     teachers = [Teacher(b) for b in config.bodies]
     profile_columns = observation_block(shipped, "profile")
     all_obs: list[np.ndarray] = []
     all_labels: list[np.ndarray] = []
     rows: list[dict] = []
     started = time.perf_counter()
-    for r in range(config.rounds):
+    for r in range(len(previous), len(previous) + config.rounds):
         beta = config.teacher_decay**r
         totals = {"teacher": [0, 0], "student": [0, 0]}
         for env, teacher in zip(envs, teachers, strict=True):
@@ -268,7 +282,7 @@ def distill(out: Path, config: DistillConfig = DistillConfig(), log=print) -> di
             for who in totals:
                 totals[who][0] += outcomes[who][0]
                 totals[who][1] += outcomes[who][1]
-        if r == 0:
+        if r == 0:  # the normaliser is fixed after the teacher's round: the student's inputs keep their meaning
             norm.update(np.concatenate(all_obs))
         loss = fit(student, norm, np.concatenate(all_obs), np.concatenate(all_labels), config, rng, profile_columns)
         mcn_loss = train_mcn(mcn, mcn_optimiser, buffer, config.mcn_steps, 256, rng, mirror=True)
@@ -285,7 +299,7 @@ def distill(out: Path, config: DistillConfig = DistillConfig(), log=print) -> di
         }
         rows.append(row)
         log(json.dumps(row))
-        _write_rows(out / "distill.csv", rows)
+        _write_rows(out / "distill.csv", previous + rows)
     held = buffer.latest(4000)
     report = tracking_error(mcn, held["A"], held["b"], held["tau"])
     with torch.no_grad():
@@ -302,7 +316,8 @@ def distill(out: Path, config: DistillConfig = DistillConfig(), log=print) -> di
         **model_record(shipped),
         "profile_distribution": asdict(profiles),
         "bodies": [asdict(b) for b in config.bodies],
-        "rounds": rows,
+        "rounds": previous + rows,
+        "init_from": str(init_from) if init_from is not None else None,
         "mcn": {"architecture": mcn.config.to_dict(), "final_held_out": report},
         "wall_time_s": round(time.perf_counter() - started, 1),
     }
@@ -329,6 +344,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--control-steps", type=int, default=DistillConfig.control_steps)
     parser.add_argument("--mcn-steps", type=int, default=DistillConfig.mcn_steps)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--init-from", type=Path, help="a distilled controller to go on from (more rounds)")
+    parser.add_argument("--angle-sd", type=float, help="SD of the episodes' starting ankle angle (rad)")
+    parser.add_argument("--velocity-sd", type=float, help="SD of their starting ankle velocity (rad/s)")
+    parser.add_argument("--latency-min-ms", type=float, default=DistillConfig.latency_min_ms)
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     config = replace(
@@ -338,8 +357,13 @@ def main(argv: list[str] | None = None) -> int:
         control_steps=args.control_steps,
         mcn_steps=args.mcn_steps,
         seed=args.seed,
+        latency_min_ms=args.latency_min_ms,
     )
-    distill(args.out, config)
+    starts = {"angle_sd": args.angle_sd, "velocity_sd": args.velocity_sd}
+    if any(v is not None for v in starts.values()):
+        chosen = {k: v for k, v in starts.items() if v is not None}
+        config = replace(config, initial_state=replace(config.initial_state, **chosen))
+    distill(args.out, config, init_from=args.init_from)
     return 0
 
 

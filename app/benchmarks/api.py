@@ -162,9 +162,17 @@ def _batch(base: str, key: str, region_id: int, n: int) -> dict:
 
 
 @contextmanager
-def serving(settings: Settings, workers: int = 1, extra_env: dict[str, str] | None = None) -> Iterator[str]:
+def serve_process(
+    settings: Settings,
+    workers: int = 1,
+    extra_env: dict[str, str] | None = None,
+    start_timeout_s: float = 90.0,
+    stop_timeout_s: float = 30.0,
+    log_path: Path | None = None,
+) -> Iterator[tuple[str, subprocess.Popen]]:
     """`balance serve` with `workers` job workers over the settings' data directory, on their port, until the
-    block ends (then stopped with SIGTERM, and killed if it has not exited within 30 s): its base URL."""
+    block ends (then stopped with SIGTERM, and killed if it has not exited within stop_timeout_s): its base
+    URL and process. Its output goes to log_path (default: server.log in the data directory)."""
     env = {
         **os.environ,
         "BALANCE_DATA_DIR": str(settings.data_dir),
@@ -172,25 +180,31 @@ def serving(settings: Settings, workers: int = 1, extra_env: dict[str, str] | No
         **(extra_env or {}),
     }
     Path(settings.data_dir).mkdir(parents=True, exist_ok=True)
-    log = (Path(settings.data_dir) / "server.log").open("w")
-    server = subprocess.Popen(
-        [sys.executable, "-m", "app.cli", "serve", "--workers", str(workers), "--port", str(settings.port)],
-        env=env,
-        stdout=log,
-        stderr=subprocess.STDOUT,
-        start_new_session=True,
-    )
-    base = f"http://127.0.0.1:{settings.port}"
-    try:
-        _wait_healthy(base, server)
-        yield base
-    finally:
-        server.send_signal(signal.SIGTERM)
+    with (log_path or Path(settings.data_dir) / "server.log").open("w") as log:
+        server = subprocess.Popen(
+            [sys.executable, "-m", "app.cli", "serve", "--workers", str(workers), "--port", str(settings.port)],
+            env=env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+        base = f"http://127.0.0.1:{settings.port}"
         try:
-            server.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            os.killpg(server.pid, signal.SIGKILL)
-        log.close()
+            _wait_healthy(base, server, timeout=start_timeout_s)
+            yield base, server
+        finally:
+            server.send_signal(signal.SIGTERM)
+            try:
+                server.wait(timeout=stop_timeout_s)
+            except subprocess.TimeoutExpired:
+                os.killpg(server.pid, signal.SIGKILL)
+
+
+@contextmanager
+def serving(settings: Settings, workers: int = 1, extra_env: dict[str, str] | None = None) -> Iterator[str]:
+    """serve_process's base URL."""
+    with serve_process(settings, workers, extra_env) as (base, _):
+        yield base
 
 
 def machine() -> dict:

@@ -25,7 +25,7 @@ from pathlib import Path
 import httpx
 from sqlalchemy import func, select
 
-from app.benchmarks.api import _free_port, _wait_healthy, machine
+from app.benchmarks.api import _free_port, machine, serve_process
 from app.core.config import Settings
 from app.core.db import Database
 from app.models.service import WorkerRecord
@@ -55,33 +55,11 @@ REGION_JOB = {"kind": "region", "controller": "baseline", "strategy": "dense", "
 
 
 @contextmanager
-def serve_process(settings: Settings, workers: int) -> Iterator[tuple[str, subprocess.Popen]]:
-    """`balance serve` on the settings' (new) data directory: (base URL, process) until the block ends."""
-    env = {
-        **os.environ,
-        **SOAK_ENV,
-        "BALANCE_DATA_DIR": str(settings.data_dir),
-        "BALANCE_TRAINED_DIR": str(Path(settings.trained_dir).resolve()),
-    }
-    Path(settings.data_dir).mkdir(parents=True, exist_ok=True)
-    with (Path(settings.data_dir).parent / "server.log").open("w") as log:
-        server = subprocess.Popen(
-            [sys.executable, "-m", "app.cli", "serve", "--workers", str(workers), "--port", str(settings.port)],
-            env=env,
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
-        )
-        base = f"http://127.0.0.1:{settings.port}"
-        try:
-            _wait_healthy(base, server, timeout=300)
-            yield base, server
-        finally:
-            server.send_signal(signal.SIGTERM)
-            try:
-                server.wait(timeout=60)
-            except subprocess.TimeoutExpired:
-                os.killpg(server.pid, signal.SIGKILL)
+def soak_server(settings: Settings, workers: int) -> Iterator[tuple[str, subprocess.Popen]]:
+    """`balance serve` on the settings' (new) data directory, its log beside it: (base URL, process)."""
+    log = Path(settings.data_dir).parent / "server.log"
+    with serve_process(settings, workers, SOAK_ENV, start_timeout_s=300, stop_timeout_s=60, log_path=log) as served:
+        yield served
 
 
 def rss_mb(pid: int) -> float | None:
@@ -324,7 +302,7 @@ def bench_soak(
     with tempfile.TemporaryDirectory(prefix="balance-soak-") as tmp:
         overrides = {"trained_dir": trained_dir} if trained_dir is not None else {}
         settings = Settings(data_dir=Path(tmp) / "data", port=_free_port(), **overrides)
-        with serve_process(settings, workers) as (base, server):
+        with soak_server(settings, workers) as (base, server):
             key = (settings.data_dir / "first-api-key.txt").read_text().strip()
             db = Database(settings.resolved_database_url())
             try:

@@ -76,11 +76,13 @@ def test_a_distribution_may_draw_subjects_stronger_than_the_norm_and_covers_them
     assert (strength > 1.0).any(axis=1).mean() > 0.05
     assert d.covers(MuscleProfile(strength=1.2)) and not d.covers(MuscleProfile(strength=1.25))
     assert not ProfileDistribution().covers(MuscleProfile(strength=1.1))
-    # the default keeps earlier trainings' draws
-    np.testing.assert_array_equal(
-        ProfileDistribution().sample(np.random.default_rng(3), 50)[0],
-        ProfileDistribution(strength_max=1.0).sample(np.random.default_rng(3), 50)[0],
-    )
+    # the same random stream either way: only the uniformly scaled rows differ, so strength_max = 1 keeps
+    # earlier trainings' draws
+    base, _, tau = ProfileDistribution().sample(np.random.default_rng(3), 500)
+    wider, _, wider_tau = d.sample(np.random.default_rng(3), 500)
+    same = (base == wider).all(axis=1)
+    assert 0.3 < same.mean() < 0.9
+    np.testing.assert_array_equal(tau, wider_tau)
 
 
 def test_one_weak_environment_in_a_batch_moves_exactly_as_a_batch_of_weak_ones():

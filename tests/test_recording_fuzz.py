@@ -1,5 +1,5 @@
 """Issue 35: seeded single-byte mutants of real recordings uploaded to a real `balance serve`. C3D files written
-from the two Balance Data Set trials (tests/data, as in /work/shared/clinical-samples) and one BDS text file;
+from the two Balance Data Set trials (tests/data, as in ../shared/clinical-samples) and one BDS text file;
 every mutant is a 201 or a 4xx, never a 5xx or a dead server, and the server still answers after them.
 
 200 mutants in the default suite (about a minute on 2 cores); BALANCE_FUZZ_MUTANTS=2000 runs the long variant."""

@@ -142,6 +142,7 @@ class BatchedBalanceEnv:
         """(N,) physics steps left before the response to an unexpected start begins (EnvConfig.response_onset);
         until then the excitations stay at `held_excitation`."""
         self.held_excitation = np.zeros((n, nt))
+        self._onset_pending = False  # whether any environment's onset_steps is above 0
         self.alive = np.zeros(n, dtype=bool)
         self.reason = np.zeros(n, dtype=int)
         self.control_step = np.zeros(n, dtype=int)
@@ -251,6 +252,7 @@ class BatchedBalanceEnv:
         if self.config.response_onset:
             self.onset_steps[ids] = delay_steps(self.latency_ms[ids], self.dt)[0]
             self.held_excitation[ids] = activation
+            self._onset_pending = bool(self.onset_steps.any())
 
     def quiet_stance_activations(self, ids: np.ndarray) -> np.ndarray:
         """(k, 18) the activations that hold the target posture's quiet-stance torques (engine.protocols.
@@ -353,11 +355,12 @@ class BatchedBalanceEnv:
         if log and self.coordination_log is not None:
             self.coordination_log.append((A.astype(np.float32), b.astype(np.float32), tau.astype(np.float32)))
         u = _excitations_for(self.coordinator, A, b, tau, ids, self.n_envs)
-        holding = self.onset_steps[ids] > 0
-        if holding.any():
+        if self._onset_pending:  # skipped on the hot path once no environment waits (the paper model never does)
+            holding = self.onset_steps[ids] > 0
             u = np.array(u, dtype=float)  # the coordinator's output may be a view it keeps
             u[holding] = self.held_excitation[ids[holding]]
             self.onset_steps[ids[holding]] -= 1
+            self._onset_pending = bool(self.onset_steps.any())
         broken = apply_excitations(
             ids,
             np.ascontiguousarray(u, dtype=float),

@@ -159,14 +159,15 @@ def test_a_measured_latency_needs_its_value_and_an_unmeasured_one_keeps_the_mode
 
 
 def test_a_region_job_of_a_graded_profile_runs_both_ends_and_the_page_shows_the_band(tmp_path):
-    """Plantarflexors graded 4-: 0.28 to 0.42 of the norm. At the weaker end the model falls even from upright
-    (no region), at the stronger end it stands: one job runs both, stores the stronger end's region and the
-    band with both ends, and the visit's page reads the band."""
+    """Plantarflexors graded 4: 0.42 to 0.56 of the norm. At the weaker end the model falls even from upright
+    (no region: 0.42 of the norm is about what holding the COM over the toes takes), at the stronger end it
+    stands: one job runs both, stores the stronger end's region and the band with both ends, and the visit's
+    page reads the band."""
     trained = shipped_dir(tmp_path / "trained", conditioned=True)  # human_lqr: the subjects' default
     settings = settings_for(tmp_path, trained_dir=trained, poll_seconds=0.2, heartbeat_seconds=0.5)
     db = migrated_database(settings)
     key = new_key(db, "Clinic M", "m@example.org")
-    graded = {"joint_strength": {"ankle_plantarflexion": {"mmt_grade": "4-"}}}
+    graded = {"joint_strength": {"ankle_plantarflexion": {"mmt_grade": "4"}}}
     with TestClient(create_app(settings)) as client:
         client.headers["X-API-Key"] = key
         subject = client.post("/api/v1/subjects", json={"label": "M-1", "height_m": 1.7, "profile": graded})
@@ -186,12 +187,12 @@ def test_a_region_job_of_a_graded_profile_runs_both_ends_and_the_page_shows_the_
     db.dispose()
 
     band = region["figures"]["band"]
-    low, high = grade_range("4-", "ankle_plantarflexion", Body(1.7, sex="male"))  # the sex decides
-    assert (round(low, 2), round(high, 2)) == (0.28, 0.42)
+    low, high = grade_range("4", "ankle_plantarflexion", Body(1.7, sex="male"))  # the sex decides
+    assert (round(low, 2), round(high, 2)) == (0.42, 0.56)
     assert band["profile"]["joint_strength"] == graded["joint_strength"] and band["region_is"] == "stronger"
     ends = band["ends"]
     for end in ("weaker", "stronger"):
-        assert ends[end]["profile"]["joint_strength"]["ankle_plantarflexion"] == {"mmt_grade": "4-", "at_end": end}
+        assert ends[end]["profile"]["joint_strength"]["ankle_plantarflexion"] == {"mmt_grade": "4", "at_end": end}
     assert ends["weaker"]["stands"] is False and ends["weaker"]["polygons"] == {}
     assert ends["stronger"]["stands"] is True and ends["stronger"]["figures"]["trials"] == 5
     assert ends["stronger"]["polygons"]["adaptive"] == region["polygons"]["adaptive"]

@@ -8,7 +8,7 @@ from engine.model.compiled import MUSCLE_NAMES, load_model
 from engine.sim.human.body import PAPER_BODY, Body
 from engine.sim.human.calibration import calibration_scales, human_reference_muscles, norm_torques
 from engine.sim.human.norms import ACTIONS, action_norm
-from engine.sim.human.scaling import body_model
+from engine.sim.human.scaling import body_model, body_muscles
 from engine.sim.human.strength import JOINT_ACTIONS, isometric_torques, torque_contributions
 from engine.sim.human.subject import human_muscles
 from engine.sim.muscles import MuscleParameters
@@ -51,6 +51,37 @@ def test_calibrated_reference_is_within_10_percent_of_every_norm(body):
     ratio = _torques(body) / norm_torques(body)
     assert np.allclose(ratio, 1.0, atol=1e-3)  # target: within 10%; the solve meets it to 0.1%
     assert np.array_equal(ratio[0], ratio[1])  # both legs alike
+
+
+STANDING_ANKLE_DEG = (0.0, 5.6, 9.5, 15.0, 23.4)
+"""Ankle dorsiflexion from upright through the standing posture's 5.6 deg to a lean's and the norm's peak."""
+
+
+def _plantarflexion_at(body: Body, muscles: MuscleParameters, ankle_deg: float) -> float:
+    return float(torque_contributions(body_model(body), muscles, np.tile([0.0, 0.0, ankle_deg], (6, 1)))[0, PF].sum())
+
+
+@pytest.mark.parametrize("body", [PAPER_BODY, Body(1.62, 64.0, "female")])
+def test_plantarflexion_follows_the_norms_torque_angle_curve_over_standing_angles(body):
+    """The loaded triceps surae tendons put the calibrated plantarflexion torque within 15% of Anderson et al.'s
+    curve from 0 to 23.4 deg of dorsiflexion (11.2% for the man, 14.0% for the woman); with slack tendons its
+    torque at a lean's 9.5 deg is 1.5 times its torque at the norm's peak, where people's is 0.94 of it."""
+    norm = action_norm("ankle_plantarflexion", body.sex)
+    reference = human_reference_muscles(body)
+    loaded = [_plantarflexion_at(body, reference, a) / norm.torque_at_nm(body, a) for a in STANDING_ANKLE_DEG]
+    assert np.allclose(loaded, 1.0, atol=0.15), loaded
+    people = norm.torque_at_nm(body, 9.5) / norm.torque_at_nm(body, 23.4)
+    slack = body_muscles(body)
+    assert _plantarflexion_at(body, slack, 9.5) / _plantarflexion_at(body, slack, 23.4) > 1.5 * people
+    assert _plantarflexion_at(body, reference, 9.5) / _plantarflexion_at(body, reference, 23.4) < 1.2 * people
+
+
+def test_norm_torque_angle_curve_peaks_at_c3():
+    norm = action_norm("ankle_plantarflexion", "male")
+    assert norm.torque_at_nm(PAPER_BODY, norm.peak_angle_deg) == pytest.approx(norm.torque_nm(PAPER_BODY))
+    assert norm.torque_at_nm(PAPER_BODY, 9.5) == pytest.approx(
+        norm.torque_nm(PAPER_BODY) * np.cos(1.391 * np.radians(9.5 - 23.38))
+    )
 
 
 def test_calibration_scales_take_the_body_mass():

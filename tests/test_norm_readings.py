@@ -120,3 +120,17 @@ def test_percentiles_of_the_band_and_a_change_inside_the_search_spread(tmp_path)
     assert "norm, 20-39 males (n = 4): 5th-95th percentile" in page  # the band's range behind the region
     compare = client.get(f"/compare?a={ids[1]}&b={ids[2]}").text
     assert "Area: 0.13 → 0.125 m·m/s, change -0.005" in compare and "no detectable change" in compare
+
+    newer_model = insert_region(
+        db,
+        SUBJECT_CONTROLLER,
+        clinic_id=clinic_id,
+        subject_id=sid,
+        profile_id=profile_id,
+        strategy="adaptive",
+        polygons={"adaptive": square, "br": square},
+        figures=region_figures(0.13, 0.55, 0.01, AdaptiveConfig()),
+        provenance=provenance | {"human_model_version": 2},  # the table records none: version 1
+    )
+    stale = client.get(f"/api/v1/regions/{newer_model}", headers=headers).json()["summary"]["norms"]
+    assert not stale["available"] and "version 1 of the human model and this region on version 2" in stale["note"]

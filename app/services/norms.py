@@ -59,13 +59,32 @@ def same_search(figures: dict, table: NormTable) -> bool:
     return bool(search) and search == wanted
 
 
+def metric_units(figures: dict) -> dict[str, float] | None:
+    """One normalised unit of each read figure in the region's own body: area in m * m/s, reaches in m (from
+    its figures' `normalised` entry); None for a region stored without them."""
+    units = figures.get("normalised") or {}
+    if "area_unit_m_m_s" not in units or "foot_length_m" not in units:
+        return None
+    foot = units["foot_length_m"]
+    return {"area": units["area_unit_m_m_s"], "forward_reach": foot, "backward_reach": foot}
+
+
 def norm_reading(trained_dir: Path, region: Region, subject: Subject | None, day: date | None) -> dict:
     """{"available": bool, "note": why not, or the band's reading: "band", "sex", "n", "figures": {key:
     {"value", "percentile", "level", "reading", "band_percentiles"}}, "limiting", "level", "reading",
-    "radial": the band's radial percentiles}."""
+    "radial": the band's radial percentiles, "band_years": [first, last], "metric_units": metric_units}."""
     table = tables(trained_dir).get(region.provenance.get("controller_sha256", ""))
     if table is None:
         return {"available": False, "note": f"No norms are shipped for the controller {region.controller.name}."}
+    region_version = region.provenance.get("human_model_version", 1)
+    table_version = table.data["provenance"].get("human_model_version", 1)
+    if region_version != table_version:
+        return {
+            "available": False,
+            "note": f"The norms were computed on version {table_version} of the human model and this region on "
+            f"version {region_version}: percentiles need both on the same (rebuild the norms, or run the region "
+            "again).",
+        }
     if region.strategy != "adaptive" or not same_search(region.figures, table):
         s = table.data["provenance"]["settings"]["adaptive"]
         return {
@@ -94,6 +113,8 @@ def norm_reading(trained_dir: Path, region: Region, subject: Subject | None, day
         "level": level,
         "reading": reading,
         "radial": band["radial"],
+        "band_years": band["band_years"],
+        "metric_units": metric_units(region.figures),
         "note": (
             f"Against {n} virtual {sex}s aged {band['band']} under the same controller (docs/norms.md); "
             f"the reading follows the lowest percentile, the {READ_FIGURES[limiting]}."

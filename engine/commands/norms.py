@@ -10,6 +10,7 @@ from typing import Any
 from engine.commands.common import UsageError, print_result, print_stderr, ray_option
 from engine.options import int_range
 from engine.sim.human.population import AGE_BANDS
+from engine.sim.human.version import HUMAN_MODEL_VERSION
 
 DEFAULT_CONTROLLER = "trained/human_lqr"
 DEFAULT_OUT = Path("trained/norms/human_lqr")
@@ -78,6 +79,7 @@ def cmd_build(args: argparse.Namespace) -> int:
     provenance = {
         "controller": args.controller,
         "controller_sha256": controller_hash(args.controller),
+        "human_model_version": HUMAN_MODEL_VERSION,
         "code_version": git_commit(),
         "population": {"seed": args.seed, "per_band": args.per_band, "sources": POPULATION_SOURCES},
     }

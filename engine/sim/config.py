@@ -11,6 +11,7 @@ from annotated_types import Ge, Interval
 
 from engine.model.mjcf import PelvisJoint
 from engine.sim.human.body import Body
+from engine.sim.human.version import HUMAN_MODEL_VERSION
 from engine.sim.latency import check_latency
 from engine.sim.profiles import PROFILE_FEATURES
 from engine.sim.rewards import RewardConfig
@@ -108,9 +109,11 @@ def driven_model(config: EnvConfig) -> Model:
 
 def model_record(config: EnvConfig) -> dict:
     """What a result records of the model it ran: {"model": paper|human, "body": {height_m, mass_kg, sex} or
-    None, "latency_ms", "start"} (saved controllers' metadata, regions' and evaluations' provenance)."""
+    None, "latency_ms", "start"}, and the human model's "human_model_version" (saved controllers' metadata,
+    regions' and evaluations' provenance)."""
     body = None if config.body is None else asdict(config.body)
-    return {"model": driven_model(config), "body": body, "latency_ms": config.latency_ms, "start": config.start}
+    record = {"model": driven_model(config), "body": body, "latency_ms": config.latency_ms, "start": config.start}
+    return record if config.body is None else record | {"human_model_version": HUMAN_MODEL_VERSION}
 
 
 def action_dim(config: EnvConfig) -> int:

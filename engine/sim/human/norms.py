@@ -7,7 +7,9 @@ joint angle and angular velocity: model development and application to the lower
 height x mass x 9.81 exactly as here). Per joint action and sex:
 - c1: the peak active isometric torque over body weight x height (N m per N m), so that a norm scales with
   the body as torque = c1 x mass x g x height (N m/kg = c1 g height);
-- c3: the joint angle (rad) of that peak, anatomical: hip and knee flexion, ankle dorsiflexion positive.
+- c3: the joint angle (rad) of that peak, anatomical: hip and knee flexion, ankle dorsiflexion positive;
+- c2: the width of the active torque-angle curve, torque = c1 x cos(c2 (angle - c3)) x body weight x height
+  (their Eq. 1 at zero velocity).
 Each norm's posture puts its own joint at c3; the other joints' angles are this module's choice (the text
 read gave none), stated in POSTURE_NOTES. docs/human-model.md sets the norms beside other sources.
 """
@@ -38,14 +40,14 @@ SOURCE = (
     "addons/muscle/Millard2016TorqueMuscle.cc (Anderson2007Table3Mean)"
 )
 
-# (c1, c3 in rad) per action, (male, female): Table 3's young-adult rows.
-_TABLE3_YOUNG: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {
-    "hip_extension": ((0.161, 0.932), (0.181, 1.242)),
-    "hip_flexion": ((0.113, -0.214), (0.127, -0.350)),
-    "knee_extension": ((0.163, 1.133), (0.159, 1.274)),
-    "knee_flexion": ((0.087, 0.522), (0.080, 0.635)),
-    "ankle_plantarflexion": ((0.095, 0.408), (0.104, 0.424)),
-    "ankle_dorsiflexion": ((0.033, -0.187), (0.027, -0.302)),
+# (c1, c2, c3 in rad) per action, (male, female): Table 3's young-adult rows.
+_TABLE3_YOUNG: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
+    "hip_extension": ((0.161, 0.958, 0.932), (0.181, 0.697, 1.242)),
+    "hip_flexion": ((0.113, 0.738, -0.214), (0.127, 0.650, -0.350)),
+    "knee_extension": ((0.163, 1.258, 1.133), (0.159, 1.187, 1.274)),
+    "knee_flexion": ((0.087, 0.869, 0.522), (0.080, 0.873, 0.635)),
+    "ankle_plantarflexion": ((0.095, 1.391, 0.408), (0.104, 1.399, 0.424)),
+    "ankle_dorsiflexion": ((0.033, 1.510, -0.187), (0.027, 1.079, -0.302)),
 }
 
 SEATED_HIP_DEG = 90.0
@@ -67,6 +69,7 @@ class ActionNorm:
     sex: Sex
     torque_per_weight_height: float  # c1 (N m / (N m))
     peak_angle_deg: float  # c3, anatomical: hip and knee flexion, ankle dorsiflexion positive
+    angle_width: float  # c2 (1/rad)
 
     @property
     def joint(self) -> str:
@@ -75,6 +78,10 @@ class ActionNorm:
     def torque_nm(self, body: Body) -> float:
         """The norm for this body (N m): c1 x mass x g x height."""
         return self.torque_per_weight_height * body.mass_kg * ANDERSON_GRAVITY * body.height_m
+
+    def torque_at_nm(self, body: Body, angle_deg: float) -> float:
+        """The norm's active isometric torque (N m) at another angle of its joint (deg, anatomical as c3)."""
+        return self.torque_nm(body) * math.cos(self.angle_width * math.radians(angle_deg - self.peak_angle_deg))
 
     def nm_per_kg(self, body: Body) -> float:
         """The norm over body mass (N m/kg) at this body's height."""
@@ -98,8 +105,8 @@ def action_norm(action: str, sex: Sex) -> ActionNorm:
     """The norm of one joint action for one sex."""
     if action not in _TABLE3_YOUNG:
         raise ValueError(f"unknown joint action {action!r}: allowed {', '.join(ACTIONS)}")
-    c1, c3 = _TABLE3_YOUNG[action][0 if sex == "male" else 1]
-    return ActionNorm(action, sex, c1, round(math.degrees(c3), 2))
+    c1, c2, c3 = _TABLE3_YOUNG[action][0 if sex == "male" else 1]
+    return ActionNorm(action, sex, c1, round(math.degrees(c3), 2), c2)
 
 
 def norms(sex: Sex) -> tuple[ActionNorm, ...]:

@@ -3,11 +3,13 @@ height in centimetres and a visit in the future, a label already in use, a stren
 a region queued for an earlier visit with coarse settings, a visit re-dated and one withdrawn with their
 reasons, the record history, the timeline, the comparison in words, the report and its PDF. Every page fits
 the width (tables scroll, plots fill it), the login page loads no plotting script, nothing leaves localhost.
-Screenshots of each step are saved to a temporary folder (its path printed)."""
+Screenshots of each step are saved to a temporary folder (its path printed), or to the folder
+BALANCE_WALK_SHOTS names (app/benchmarks/clinic_walk.py keeps a few under docs/walk/)."""
 
 from __future__ import annotations
 
 import json
+import os
 import tempfile
 import time
 from datetime import timedelta
@@ -247,7 +249,8 @@ def test_the_clinics_second_pass_at_both_widths(server):  # noqa: F811
     from playwright.sync_api import sync_playwright
 
     base, key, data_dir = server
-    shots = Path(tempfile.mkdtemp(prefix="clinic-walk-"))
+    shots = Path(os.environ.get("BALANCE_WALK_SHOTS") or tempfile.mkdtemp(prefix="clinic-walk-"))  # a folder to keep
+    shots.mkdir(parents=True, exist_ok=True)
     started = time.monotonic()
     with sync_playwright() as p:
         for size in WIDTHS:

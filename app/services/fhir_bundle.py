@@ -1,7 +1,9 @@
 """A visit as a FHIR R4 Bundle (a collection): the Patient, an Observation per figure (the region's area and
 its share of the healthy reference, the zero-velocity reaches, each recording's posturography figures, the
 body's height and mass), a DiagnosticReport with the reading as its conclusion and the report's PDF attached,
-and a Provenance per change in the visit's record history.
+and a Provenance per change in the visit's record history. Where the region is read against the norms of the
+subject's age and sex (app.services.norms), its area and reach Observations carry that reading too (see
+_with_norm) and the conclusion names the band and the reading.
 
 fhir.resources checks the bundle against the FHIR structure definitions (its R4B models: FHIR 4.3, the R4
 line, the same for these resources) before it is answered, so a malformed export is never sent."""
@@ -14,6 +16,8 @@ import uuid
 from typing import Any
 
 from fhir.resources.R4B.bundle import Bundle
+
+from app.services.norms import READ_FIGURES
 
 SYSTEM = "urn:balance-service:"
 """The service's own identifiers and codes (there are no LOINC codes for balance-region figures)."""
@@ -31,6 +35,18 @@ CATEGORY = {
 UNITS = {"m2/s": "m·m/s", "%": "%", "cm": "cm", "s": "s", "m": "m", "kg": "kg"}
 GENDERS = {"female": "female", "male": "male", "other": "other"}
 
+NORMED_FIGURES = {"pbr-area": "area", "reach-forward": "forward_reach", "reach-backward": "backward_reach"}
+"""The region's Observations read against the norms: their code -> the norm figure (app.services.norms)."""
+FROM_METRE = {"m2/s": 1.0, "cm": 100.0}
+"""An Observation's unit per metric unit of its norm figure (metric_units: m * m/s for area, m for reaches)."""
+INTERPRETATION = "http://terminology.hl7.org/CodeSystem/v3-ObservationInterpretation"
+REFERENCE_RANGE_MEANING = "http://terminology.hl7.org/CodeSystem/referencerange-meaning"
+SNOMED = "http://snomed.info/sct"
+SEX_CODES = {"female": ("248152002", "Female"), "male": ("248153007", "Male")}
+"""SNOMED CT codes of the reference range's appliesTo value set (FHIR's referencerange-appliesto)."""
+LOW_LEVEL = "below the 5th percentile"
+"""The norms' level (engine.norms.table.READING_LEVELS) that reads as HL7's "L" (below the reference range)."""
+
 
 def _ref(kind: str, seed: str) -> str:
     """A stable urn:uuid for a resource of the export (the same visit exports the same ids)."""
@@ -38,7 +54,7 @@ def _ref(kind: str, seed: str) -> str:
 
 
 def _quantity(value: float, unit: str) -> dict:
-    return {"value": round(float(value), 6), "unit": UNITS[unit], "system": UCUM, "code": unit}
+    return {"value": round(float(value), 6) + 0.0, "unit": UNITS[unit], "system": UCUM, "code": unit}  # no -0.0
 
 
 def _observation(
@@ -55,6 +71,84 @@ def _observation(
         "effectiveDateTime": report["visit"]["date"],
         "valueQuantity": _quantity(value, unit),
     }
+
+
+def _norm_interpretation(figure: dict) -> dict:
+    """Observation.interpretation of a figure's norm level: HL7 v3 "L" (Low: below the lower limit of the
+    reference range) below the 5th percentile, where the range's low is that percentile; text only between the
+    5th and 25th percentile and above it, which v3 has no code for ("N" would call a reduced figure normal)."""
+    text = f"{figure['reading']} ({figure['level']})"
+    if figure["level"] == LOW_LEVEL:
+        return {"coding": [{"system": INTERPRETATION, "code": "L", "display": "Low"}], "text": text}
+    return {"text": text}
+
+
+def _norm_range(figure: dict, norms: dict, unit: str) -> dict:
+    """Observation.referenceRange of a figure: its band's 5th-95th percentile in the Observation's unit (when
+    the region's body units are known), the band's ages in years and its sex."""
+    band_range: dict[str, Any] = {
+        "type": {"coding": [{"system": REFERENCE_RANGE_MEANING, "code": "normal", "display": "Normal Range"}]},
+        "text": f"5th-95th percentile of {norms['n']} virtual {norms['sex']}s aged {norms['band']} under the same "
+        "controller (model-based norms, not measured people)",
+    }
+    units = norms.get("metric_units")
+    if units is not None:
+        scale = units[figure["key"]] * FROM_METRE[unit]
+        percentiles = figure["band_percentiles"]
+        band_range["low"] = _quantity(percentiles["5"] * scale, unit)
+        band_range["high"] = _quantity(percentiles["95"] * scale, unit)
+    code, display = SEX_CODES[norms["sex"]]
+    band_range["appliesTo"] = [{"coding": [{"system": SNOMED, "code": code, "display": display}]}]
+    first, last = norms["band_years"]
+    band_range["age"] = {"low": _age(first), "high": _age(last)}
+    return band_range
+
+
+def _age(years: float) -> dict:
+    return {"value": years, "unit": "a", "system": UCUM, "code": "a"}
+
+
+def _with_norm(observation: dict, code: str, norms: dict | None) -> dict:
+    """A region figure's Observation with its reading against the age and sex band, when it has one.
+
+    The percentile is a component of the figure's own Observation, not an Observation of its own (as US Core's
+    pediatric BMI-for-age percentile is). That pattern fits a percentile with its own LOINC code, read from a
+    published chart; this one has no standard code and means nothing apart from the figure and this service's
+    virtual band. On the figure's Observation the value, the band's range in the value's unit and the flag sit
+    together, as on a lab result, and a receiver that files Observations one by one cannot separate them. The
+    interpretation follows the figure's percentile (docs/norms.md); the range is the band's interpolated 5th to
+    95th percentile, so with a few subjects a value at its edge can sit just outside it without the "L"."""
+    key = NORMED_FIGURES.get(code)
+    if not norms or not norms.get("available") or key not in norms["figures"]:
+        return observation
+    figure = {"key": key, **norms["figures"][key]}
+    unit = observation["valueQuantity"]["code"]
+    percentile = {
+        "code": {
+            "coding": [
+                {"system": f"{SYSTEM}figure", "code": "norm-percentile", "display": "percentile for age and sex"}
+            ],
+            "text": f"percentile among virtual {norms['sex']}s aged {norms['band']}",
+        },
+        "valueQuantity": _quantity(figure["percentile"], "%"),
+    }
+    return observation | {
+        "interpretation": [_norm_interpretation(figure)],
+        "referenceRange": [_norm_range(figure, norms, unit)],
+        "component": [percentile],
+    }
+
+
+def _norm_conclusion(norms: dict | None) -> str | None:
+    """The reading against the age and sex band in a sentence, naming the band and the figure it follows."""
+    if not norms or not norms.get("available"):
+        return None
+    limiting = norms["figures"][norms["limiting"]]
+    what = READ_FIGURES[norms["limiting"]]
+    return (
+        f"Against virtual {norms['sex']}s aged {norms['band']} (n = {norms['n']}, model-based norms): "
+        f"{norms['reading']}, following the {what} at percentile {limiting['percentile']:.0f}."
+    )
 
 
 def _patient(report: dict, clinic_id: int) -> dict:
@@ -74,11 +168,13 @@ def _patient(report: dict, clinic_id: int) -> dict:
 
 
 def _region_figures(report: dict) -> list[tuple[str, str, float, str]]:
-    """(code, display, value, UCUM unit) of the visit's region and its reading."""
+    """(code, display, value, UCUM unit) of the visit's region and its reading; the reaches from the norms'
+    figures (in the region's foot lengths) where there is no reference to read them against but norms."""
     region, summary = report["region"], report["summary"]
     figures = []
     if region is not None and region.pbr_area is not None:
         figures.append(("pbr-area", "balance region (PBR) area", region.pbr_area, "m2/s"))
+    norms = summary.norms if summary is not None else None
     if summary is not None and summary.text is not None:
         figures.append(
             ("pbr-area-pct", "PBR area, % of the matched healthy reference", summary.area_pct_of_reference, "%")
@@ -87,6 +183,11 @@ def _region_figures(report: dict) -> list[tuple[str, str, float, str]]:
             figures.append(
                 (f"reach-{direction}", f"zero-velocity reach {direction}", summary.reach[f"{direction}_cm"], "cm")
             )
+    elif norms and norms.get("available") and norms.get("metric_units"):
+        for direction in ("forward", "backward"):
+            key = f"{direction}_reach"
+            cm = norms["figures"][key]["value"] * norms["metric_units"][key] * FROM_METRE["cm"]
+            figures.append((f"reach-{direction}", f"zero-velocity reach {direction}", cm, "cm"))
     return figures
 
 
@@ -131,9 +232,11 @@ def visit_bundle(report: dict, pdf: bytes, clinic_id: int) -> dict:
     s, visit = report["subject"], report["visit"]
     seed = f"clinic{clinic_id}/subject{s.id}/visit{visit['version']}"
     patient_url = _ref("patient", f"clinic{clinic_id}/subject{s.id}")
+    summary = report["summary"]
+    norms = summary.norms if summary is not None else None
     figures = _region_figures(report) + _recording_figures(report)
     observations = [
-        _observation(f"{seed}/{code}", code, display, value, unit, report, patient_url)
+        _with_norm(_observation(f"{seed}/{code}", code, display, value, unit, report, patient_url), code, norms)
         for code, display, value, unit in figures
     ]
     if s.height_m:
@@ -144,8 +247,8 @@ def visit_bundle(report: dict, pdf: bytes, clinic_id: int) -> dict:
         observations.append(
             _observation(f"{seed}/mass", "29463-7", "Body weight", s.mass_kg, "kg", report, patient_url, True)
         )
-    summary = report["summary"]
-    conclusion = f"{summary.reading.capitalize()}. {summary.text}" if summary is not None and summary.text else None
+    reading = f"{summary.reading.capitalize()}. {summary.text}" if summary is not None and summary.text else None
+    conclusion = " ".join(part for part in (reading, _norm_conclusion(norms)) if part) or None
     diagnostic = {
         "resourceType": "DiagnosticReport",
         "identifier": [{"system": f"{SYSTEM}visit-report", "value": seed}],

@@ -77,3 +77,9 @@ def test_region_off_the_zero_velocity_line_has_no_reach(healthy):
     s = clinical_summary(box(-0.02, 0.1, 0.02, 0.2), healthy)
     assert s["reach"]["forward_cm"] == 0.0 and s["reach"]["backward_cm"] == 0.0
     assert s["reading"] == "markedly reduced"
+
+
+def test_a_region_that_starts_at_the_ankle_reads_no_minus_zero(healthy):
+    """A region whose zero-velocity edge is the ankle itself (x_min = -0.0 after rounding) reads 0.0 cm."""
+    s = clinical_summary(box(-0.0, -0.3, 0.08, 0.3), healthy)
+    assert s["reach"]["backward_cm"] == 0.0 and "to 0.0 cm behind it" in s["text"] and "-0.0" not in s["text"]

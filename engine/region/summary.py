@@ -56,8 +56,9 @@ def _limiting_figure(area_pct: float, reach: dict, reference_reach: dict) -> tup
 def zero_velocity_reach(region: BaseGeometry) -> dict:
     """Reach along the zero-velocity line: forward (toes) and backward (heel), cm and share of foot length."""
     cut = zero_velocity_range(region)
-    forward = max(cut["x_max_m"], 0.0) if cut["x_max_m"] is not None else 0.0
-    backward = max(-cut["x_min_m"], 0.0) if cut["x_min_m"] is not None else 0.0
+    # max(0.0, x), not max(x, 0.0): max keeps its first of equal arguments, and -0.0 printed "-0.0 cm"
+    forward = max(0.0, cut["x_max_m"]) if cut["x_max_m"] is not None else 0.0
+    backward = max(0.0, -cut["x_min_m"]) if cut["x_min_m"] is not None else 0.0
     return {
         "forward_cm": 100.0 * forward,
         "backward_cm": 100.0 * backward,

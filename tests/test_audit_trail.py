@@ -5,11 +5,22 @@ date."""
 
 from __future__ import annotations
 
+import json
+import re
 from datetime import timedelta
 
 import pytest
 from fastapi.testclient import TestClient
-from service_fixtures import login, migrated_database, new_key, post_form, settings_for
+from service_fixtures import (
+    insert_region,
+    insert_square_region,
+    login,
+    migrated_database,
+    new_key,
+    post_form,
+    settings_for,
+    square_geojson,
+)
 from sqlalchemy import select
 
 from app.main import create_app
@@ -98,6 +109,10 @@ def test_visits_are_corrected_withdrawn_and_restored_with_a_record(clinic):
     history = client.get(f"/subjects/{sid}").text.split('id="record-history"')[1]
     assert "typed the wrong month" in history and "2026-10-01 &rarr; 2026-12-10" in history
     assert "physio@example.org" in history and "another patient&#39;s sheet" in history
+    rows = [re.findall(r"<td>(.*?)</td>", row, re.S) for row in history.split('<tr class="audit-')[1:]]
+    changed = [(record, what) for _, _, record, action, what, _ in rows if action in ("withdrawn", "restored")]
+    assert changed == [("visit v3", "restored"), ("visit v1", "withdrawn"), ("visit v3", "withdrawn")]  # newest first
+    assert "False" not in history and "True" not in history  # said in words, not as a stored boolean
 
 
 def test_the_dashboard_corrects_and_withdraws_with_a_reason_and_says_so(clinic):
@@ -159,3 +174,56 @@ def test_a_long_unbroken_reason_is_kept_whole_and_the_report_still_files(clinic)
     pdf = client.get(f"/subjects/{sid}/visits/1/report.pdf")
     assert pdf.status_code == 200 and pdf.content.startswith(b"%PDF")
     assert client.get(f"/api/v1/subjects/{sid}/visits/1/fhir", headers=me).status_code == 200
+
+
+def selected(page: str, select_id: str) -> int:
+    """The id a form's select has chosen when the page is drawn."""
+    options = page.split(f'id="{select_id}">')[1].split("</select>")[0]
+    return int(re.search(r'value="(\d+)" selected', options).group(1))
+
+
+def visit_square(db, clinic_id: int, subject_id: int, profile_id: int) -> int:
+    """A visit's region: the square x in [-0.05, 0.10] m, v in [-0.3, 0.3] m/s, of the baseline controller."""
+    square = square_geojson(-0.05, 0.10, -0.3, 0.3)
+    return insert_region(
+        db, "baseline", clinic_id=clinic_id, subject_id=subject_id, profile_id=profile_id, strategy="dense",
+        polygons={"pbr": square, "br": square}, figures={"omega_per_s": 3.0, "pbr_area": 0.09, "br_area": 0.09},
+        provenance={"source": "test square"}, trials_csv="trial,com_x_m,com_v_m_s,success\n0,0.0,0.0,1\n",
+    )  # fmt: skip
+
+
+def test_a_withdrawn_visit_s_region_is_marked_and_never_a_form_s_default(clinic):
+    client, db, me, _ = clinic
+    sid = client.post("/api/v1/subjects", json={"label": "P-3", "visit_date": "2026-11-02"}, headers=me).json()["id"]
+    client.post(f"/api/v1/subjects/{sid}/profiles", json={"profile": {}, "visit_date": "2026-12-01"}, headers=me)
+    with db.read() as session:
+        subject = session.get(Subject, sid)
+        clinic_id, (v1, v2) = subject.clinic_id, [p.id for p in subject.profiles]
+    reference = insert_square_region(db, None, None)
+    second, first = (visit_square(db, clinic_id, sid, visit) for visit in (v2, v1))  # v1's computed last
+    before = client.get(f"/subjects/{sid}").text
+    assert (selected(before, "compare-a"), selected(before, "compare-b")) == (first, second)  # newest first
+    withdrawn = client.post(f"/api/v1/subjects/{sid}/visits/1/withdraw", json={"reason": "entered twice"}, headers=me)
+    assert withdrawn.status_code == 200
+
+    page = client.get(f"/subjects/{sid}").text
+    assert (selected(page, "compare-a"), selected(page, "compare-b")) == (second, reference)
+    assert selected(page, "query-region") == second
+    assert f'<option value="{first}">#{first} (v1, withdrawn)</option>' in page  # still there to pick
+    table = page.split('id="region-table"')[1].split("</table>")[0]
+    row = table.split(f"<td>#{first}</td>")[0].rsplit("<tr", 1)[1]
+    assert 'class="withdrawn"' in row and 'v1 <strong class="withdrawn-mark">withdrawn</strong>' in table
+    assert f"<td>#{second}</td><td>v2</td>" in table  # the kept visit's, unmarked
+    assert f"Reading of region #{second} (newest, visit v2)" in page  # the newest region of a kept visit
+    assert client.get(f"/subjects/{sid}/reading-status").json()["region_id"] == second
+    plot = json.loads(re.search(r'Plotly.newPlot\(\s*"region-plot",\s*(\[.*?\]),\s*\{', page, re.S).group(1))
+    opacity = {t["name"]: t.get("opacity", 1) for t in plot}
+    assert opacity[f"#{first} (baseline, profile v1, withdrawn) PBR"] < 1  # faded, and named so
+    assert opacity[f"#{second} (baseline, profile v2) PBR"] == 1
+
+    visits = client.get(f"/subjects/{sid}/visits").text
+    assert (selected(visits, "compare-a"), selected(visits, "compare-b")) == (second, reference)
+    chosen = client.get(f"/compare?a={first}&b={second}")  # picked explicitly: compared, and said so
+    assert chosen.status_code == 200 and "IoU" in chosen.text
+    assert f"Region #{first} is of visit v1, withdrawn (entered twice)" in chosen.text
+    assert f"Region #{first} (baseline, visit v1, withdrawn)" in chosen.text

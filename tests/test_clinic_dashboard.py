@@ -14,6 +14,7 @@ from pdf_text import pdf_text
 from service_fixtures import FROZEN_REGIONS, insert_region, login, migrated_database, new_key, post_form, settings_for
 from sqlalchemy import func, select
 
+from app.jobs import queue
 from app.main import create_app
 from app.models.recordings import Recording
 from app.models.tables import Profile, Subject
@@ -152,8 +153,14 @@ def test_edit_a_subject_and_record_a_new_visit(dashboard):
     assert other.status_code == 404  # another clinic's subject
 
 
+def timeline_traces(page: str) -> list[dict]:
+    """The visits page's timeline as Plotly draws it: its traces."""
+    timeline = re.search(r'Plotly.newPlot\(\s*"timeline-plot",\s*(\[.*?\]),\s*\{', page, re.S)
+    return json.loads(timeline.group(1))
+
+
 def test_visits_timeline_report_and_pdf(dashboard):
-    client, db, _ = dashboard
+    client, db, keys = dashboard
     created = post_form(client, "/subjects/new", data=subject_form(preset="weak30"), follow_redirects=False)
     sid = subject_id(created)
     visit = profile_values(PRESETS["left_weak30"][1]) | {"visit_date": "2026-12-15"}
@@ -177,8 +184,7 @@ def test_visits_timeline_report_and_pdf(dashboard):
     assert 'id="timeline-plot"' in page and "Visit v2, 2026-12-15" in page and "Visit v1, 2026-11-02" in page
     assert f"/compare?a={first}&amp;b={second}" in page  # the two visits, one click apart
     assert "89% of healthy: reduced" in page  # weak30 against the matched shipped reference
-    timeline = re.search(r'Plotly.newPlot\(\s*"timeline-plot",\s*(\[.*?\]),\s*\{', page, re.S)
-    traces = json.loads(timeline.group(1))
+    traces = timeline_traces(page)
     assert traces[0]["x"] == ["2026-11-02", "2026-12-15"] and traces[0]["y"][0] == pytest.approx(89, abs=0.5)
 
     report = client.get(f"/subjects/{sid}/visits/2/report")
@@ -198,6 +204,16 @@ def test_visits_timeline_report_and_pdf(dashboard):
     assert "BDS00043.txt" in drawn and "Against visit v1" in drawn and "code version" in drawn
     assert client.get(f"/subjects/{sid}/visits/3/report").status_code == 404
     assert client.get(f"/subjects/{sid}/visits/3/report.pdf").status_code == 404
+
+    # One visit left: its area (left axis) and reaches (right axis) are single points that the two axes' scales
+    # can put on the same spot. Each is told apart by its shape and its value written on a side of its own.
+    withdraw = {"json": {"reason": "entered twice"}, "headers": {"X-API-Key": keys["a"]}}
+    assert client.post(f"/api/v1/subjects/{sid}/visits/1/withdraw", **withdraw).status_code == 200
+    traces = timeline_traces(client.get(f"/subjects/{sid}/visits").text)
+    assert [t["x"] for t in traces] == [["2026-12-15"]] * 3
+    assert all("markers" in t["mode"] and "text" in t["mode"] for t in traces)
+    assert len({t["marker"]["symbol"] for t in traces}) == 3 and len({t["textposition"] for t in traces}) == 3
+    assert [t["texttemplate"] for t in traces] == ["%{y:.0f}%", "%{y:.1f} cm", "%{y:.1f} cm"]
 
 
 def test_import_a_recording_in_the_dashboard_and_its_margins_over_time(dashboard):
@@ -236,6 +252,32 @@ def test_import_a_recording_in_the_dashboard_and_its_margins_over_time(dashboard
         assert float(row.group(1)) == pytest.approx(100 * m["fraction_inside"], abs=0.05)
     assert 'id="margins-plot"' in page and f"against region #{region}" in page
     assert f'<option value="{region}" selected>' in page
+
+
+def test_a_job_s_line_says_its_status_once(dashboard):
+    """The progress line of a region job on the subject list and the subject's page, drawn and polled:
+    "queued" (not "queued 0% (queued)"), then the percentage, time left and message while it runs."""
+    client, db, keys = dashboard
+    sid = subject_id(post_form(client, "/subjects/new", data=subject_form(), follow_redirects=False))
+    job = client.post(
+        "/api/v1/jobs", json={"kind": "region", "subject_id": sid, "trials": 16}, headers={"X-API-Key": keys["a"]}
+    ).json()["id"]
+    line = f'data-job="{job}"'
+    for page in ("/", f"/subjects/{sid}"):
+        drawn = client.get(page).text.split(line)[1]
+        assert '<progress max="1" value="0.0"></progress> <span class="status">queued</span>' in drawn, page
+    polled = client.get(f"/jobs/{job}/status").json()
+    assert polled == {"id": job, "status": "queued", "progress": 0.0, "line": "queued"}
+
+    assert queue.claim(db, "worker-1", 60).id == job
+    queue.heartbeat(db, job, "worker-1", 60, 0.4, "adaptive: 33 trials, batch 2", 12.3)
+    running = "running 40%, about 12 s left (adaptive: 33 trials, batch 2)"
+    assert client.get(f"/jobs/{job}/status").json()["line"] == running
+    assert f'value="0.4"></progress> <span class="status">{running}</span>' in client.get(f"/subjects/{sid}").text
+    with TestClient(client.app) as elsewhere:
+        assert elsewhere.get(f"/jobs/{job}/status").status_code == 401  # not logged in
+        login(elsewhere, keys["b"])
+        assert elsewhere.get(f"/jobs/{job}/status").status_code == 404  # another clinic's job
 
 
 def test_the_clinic_forms_need_the_csrf_token(dashboard):

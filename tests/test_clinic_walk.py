@@ -12,6 +12,7 @@ import json
 import os
 import tempfile
 import time
+from contextlib import suppress
 from datetime import timedelta
 from pathlib import Path
 from urllib.parse import urlparse
@@ -43,7 +44,10 @@ class Walk:
         self.page.screenshot(path=str(self.shots / f"{self.width}px-{self.step:02d}-{name}.png"), full_page=True)
 
     def fits(self, plots: tuple[str, ...] = ()) -> None:
-        """The page no wider than the window; each plot at least 85% of the content's width."""
+        """The page no wider than the window; each plot at least 85% of the content's width, and on a phone its
+        plotting area about as tall as it is wide and no shorter than its legend."""
+        from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
         wide = self.page.evaluate(
             """() => [...document.querySelectorAll('body *')]
                  .filter(e => e.getBoundingClientRect().right > innerWidth + 1 && !e.closest('.table-scroll'))
@@ -55,6 +59,19 @@ class Walk:
             plot = self.page.evaluate(f"() => document.querySelector('{selector}').getBoundingClientRect().width")
             body = self.page.evaluate("() => document.querySelector('h2').getBoundingClientRect().width")
             assert plot >= 0.85 * body, (selector, plot, body)
+            if self.width > 720:
+                continue
+            sizes = f"""() => {{ const el = document.querySelector('{selector}'), size = el._fullLayout._size;
+                const legend = el.querySelector('.legend').getBoundingClientRect();
+                const hidden = legend.bottom - el.parentElement.getBoundingClientRect().bottom;
+                return [size.h, size.w, legend.height, hidden]; }}"""
+            fine = "h >= 0.95 * w && h >= legend && hidden <= 1"  # the legend whole, not cut by the plot's box
+            with suppress(PlaywrightTimeout):  # a phone's plot grows after it is drawn
+                self.page.wait_for_function(
+                    f"() => {{ const [h, w, legend, hidden] = ({sizes})(); return {fine}; }}", timeout=5000
+                )
+            h, w, legend, hidden = self.page.evaluate(sizes)
+            assert h >= 0.95 * w and h >= legend and hidden <= 1, (selector, h, w, legend, hidden)
 
 
 def regions_for(data_dir: Path, subject_id: int) -> dict[int, int]:
@@ -136,6 +153,17 @@ def region_for_an_earlier_visit(w: Walk, base: str, key: str) -> None:
     assert page.locator("#region-strategy").input_value() == "adaptive"  # the default method
     for label in ("visit", "controller", "method"):
         assert page.locator(f"#region-form label:text-is('{label}')").count() == 1
+    cut = page.evaluate(
+        """() => [...document.querySelectorAll('#region-form select')].filter(select => {
+             const free = select.cloneNode(true);  // as wide as its longest option wants
+             free.style.cssText = 'position: absolute; visibility: hidden; width: auto; max-width: none';
+             document.body.append(free);
+             const wants = free.getBoundingClientRect().width;
+             free.remove();
+             return wants > select.getBoundingClientRect().width + 1;
+           }).map(select => select.id + ': ' + [...select.options].map(o => o.textContent).join(' | '))"""
+    )
+    assert cut == [], cut  # each option's text whole in its select, at either width
     page.select_option("#region-visit", "1")
     page.fill("#region-rays", "8")
     assert page.locator("#coarse-warning").is_visible()  # warned before it is queued
@@ -171,6 +199,14 @@ def correct_and_withdraw(w: Walk, subject_url: str) -> None:
     w.fits(("#timeline-plot",))
     ticks = page.eval_on_selector_all("#timeline-plot .y2tick text", "els => els.map(e => e.textContent)")
     assert ticks and all("." not in t for t in ticks), ticks  # whole centimetres on the right axis
+    labels = page.eval_on_selector_all(
+        "#timeline-plot .textpoint text",
+        "els => els.map(e => { const r = e.getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom]; })",
+    )
+    assert len(labels) == 3, labels  # one visit left: its area and both reaches, each written beside its point
+    for i, a in enumerate(labels):
+        for b in labels[i + 1 :]:
+            assert a[2] <= b[0] or b[2] <= a[0] or a[3] <= b[1] or b[3] <= a[1], (a, b)  # none hides another
     w.shot("visits-corrected-withdrawn")
 
 
@@ -210,6 +246,10 @@ def walk(p, base: str, key: str, data_dir: Path, shots: Path, size: tuple[int, i
     page.goto(subject_url)
     history = page.inner_text("#record-history")
     assert "date copied from the wrong sheet" in history and "entered twice" in history and "b@example.org" in history
+    assert "False" not in history and "True" not in history  # the withdrawal said in words
+    defaults = {int(page.input_value(f"#compare-{name}")) for name in ("a", "b")}
+    assert regions[1] not in defaults and regions[2] in defaults  # v1 is withdrawn: out of the comparisons
+    assert "withdrawn" in page.locator("#region-table tr", has_text=f"#{regions[1]}").inner_text()
     page.locator("#record-history").scroll_into_view_if_needed()
     w.shot("record-history")
     page.goto(f"{base}/")
@@ -217,6 +257,7 @@ def walk(p, base: str, key: str, data_dir: Path, shots: Path, size: tuple[int, i
         "#subject-list"
     )
     assert f"of {label}" in page.inner_text("body")  # the queued job names its subject
+    assert page.locator(".recent-job .status").first.inner_text() == "queued"  # said once
     w.fits()
     w.shot("subjects")
 

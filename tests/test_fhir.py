@@ -99,6 +99,9 @@ def test_a_visit_exports_as_a_valid_fhir_bundle(clinic):
 
     assert client.get(f"/api/v1/subjects/{sid}/visits/1/fhir", headers=other).status_code == 404
     assert client.get(f"/api/v1/subjects/{sid}/visits/9/fhir", headers=me).status_code == 404
+    route = client.get("/openapi.json").json()["paths"]["/api/v1/subjects/{subject_id}/visits/{version}/fhir"]
+    described = route["get"]["description"]  # what a receiver reads before asking: the norms' reading too
+    assert "percentile" in described and "norm-percentile" in described and "referenceRange" in described
 
 
 def test_the_region_s_percentiles_for_age_and_sex_travel_on_its_observations(tmp_path):

@@ -21,7 +21,8 @@ def add_lip_and_zero_velocity(fig: go.Figure, omega: float) -> None:
         fig.add_trace(line)
 
 
-def add_region(fig: go.Figure, region: Region, label: str, colour: str) -> None:
+def add_region(fig: go.Figure, region: Region, label: str, colour: str, faded: bool = False) -> None:
+    """The region's PBR (solid) and BR (dashed) outlines; faded: drawn half-transparent (a withdrawn visit's)."""
     key = views.pbr_key(region)
     for polygon_key, dash, suffix in ((key, "solid", "PBR"), ("br", "dash", "BR")):
         if polygon_key is None:
@@ -35,6 +36,7 @@ def add_region(fig: go.Figure, region: Region, label: str, colour: str) -> None:
                 name=f"{label} {suffix}",
                 hovertemplate=HOVER,
                 line={"color": colour, "dash": dash, "width": 2},
+                opacity=0.45 if faded else 1.0,
             )
         )
 
@@ -109,8 +111,8 @@ def regions_figure(
     margins: dict | None = None,
     norms: dict | None = None,
 ) -> go.Figure:
-    """The regions over the healthy reference; with `norms` (a region summary's, available), the band's
-    range behind the last region."""
+    """The regions over the healthy reference, a withdrawn visit's faded and named so; with `norms` (a region
+    summary's, available), the band's range behind the last region."""
     fig = go.Figure()
     add_lip_and_zero_velocity(fig, omega)
     if norms is not None and norms.get("available") and regions:
@@ -120,7 +122,9 @@ def regions_figure(
     for i, region in enumerate(regions):
         version = f", profile v{region.profile.version}" if region.profile else ""
         kind = ", healthy reference" if region.is_reference else ""
-        add_region(fig, region, f"#{region.id} ({region.controller.name}{version}{kind})", COLOURS[i % len(COLOURS)])
+        withdrawn = region.profile is not None and region.profile.withdrawn_at is not None
+        label = f"#{region.id} ({region.controller.name}{version}{kind}{', withdrawn' if withdrawn else ''})"
+        add_region(fig, region, label, COLOURS[i % len(COLOURS)], faded=withdrawn)
     if margins is not None:
         add_states(fig, margins)
     fig.update_layout(

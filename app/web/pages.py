@@ -34,11 +34,11 @@ from app.core.db import Database
 from app.core.errors import InputError, NotFoundError
 from app.core.pagination import PAGE_LIMIT_MAX, PageRequest
 from app.jobs import queue
-from app.jobs.listing import clinic_jobs
+from app.jobs.listing import clinic_jobs, own_job
 from app.jobs.schemas import AdaptiveParams, RegionJobCreate, RegionSettings
 from app.jobs.submission import job_params
 from app.models.schemas import ID_MAX, SubjectPublic, field_bounds
-from app.models.tables import ACTIVE_JOB_STATUSES, Clinic, Subject
+from app.models.tables import ACTIVE_JOB_STATUSES, Clinic, Profile, Region, Subject
 from app.services import audit, profile_text, sessions
 from app.services import regions as views
 from app.services.audit import Actor
@@ -47,6 +47,8 @@ from app.services.recordings import margins_input, store
 from app.services.subjects import own_subject, subjects_page
 from app.services.visits import recording_withdrawals
 from app.web import figures
+from app.web.audit_words import change_parts
+from app.web.job_status import job_view
 from app.web.number_input import NumberField, parse_number
 from engine.pages.document import PLOTLY_ASSET, figure_div, plotly_js
 from engine.sim.profiles import MuscleProfile
@@ -81,6 +83,11 @@ CONTROLLER_NOTES = {
     DEFAULT_CONTROLLER: "trained on the healthy model (method 1 of the paper)",
     "baseline": "no learning: the coordination alone, a baseline",
 }
+STRATEGY_SHORT = {
+    "adaptive": ("adaptive search (recommended)", "bisection along rays from upright"),
+    "dense": ("dense sampling", "random trials, PBR and BR"),
+}
+"""The region form's methods at phone width: (the option's label, the rest of it, shown under the select)."""
 RECENT_RECORDINGS = 20
 
 router = APIRouter(include_in_schema=False)
@@ -88,8 +95,8 @@ templates = Jinja2Templates(directory=Path(__file__).parent / "templates")
 templates.env.globals["plotly_js_route"] = PLOTLY_JS_ROUTE
 templates.env.filters["number"] = lambda value, digits=4: "" if value is None else f"{value:.{digits}f}"
 templates.env.filters["pretty_json"] = lambda data: json.dumps(data, indent=1, default=str)
-templates.env.globals["field_names"] = audit.FIELD_NAMES
 templates.env.globals["record_names"] = audit.RECORD_NAMES
+templates.env.globals["change_parts"] = change_parts
 
 
 DONE_MESSAGES = {
@@ -147,7 +154,7 @@ def home(request: Request, db: DbDep, clinic: LoggedInClinicDep) -> HTMLResponse
         labels = subject_labels(session, clinic.id, {job.subject_id for job in jobs if job.subject_id})
     profiles = {s.id: profile_text.describe(s.profile.profile) for s in subjects.items}
     recent = [
-        {"id": job.id, "kind": job.kind, "subject_id": job.subject_id, "label": labels.get(job.subject_id)}
+        job_view(job) | {"kind": job.kind, "subject_id": job.subject_id, "label": labels.get(job.subject_id)}
         for job in jobs
     ]
     return render(request, "subjects.html", clinic=clinic, subjects=subjects, jobs=recent, profiles=profiles)
@@ -234,11 +241,15 @@ def _number_text(value: float | None) -> str:
 def _subject_context(session: Session, clinic: Clinic, subject_id: int, margins: dict | None) -> dict[str, Any]:
     subject = own_subject(session, clinic.id, subject_id)
     regions = list(reversed(session.scalars(views.clinic_regions(clinic.id, subject.id)).all()))  # oldest first
-    reference = views.reference_region(session, regions[-1].controller.name if regions else DEFAULT_CONTROLLER)
+    withdrawn = {r.id: r.profile.version for r in regions if of_withdrawn_visit(r)}
+    kept = [r for r in regions if r.id not in withdrawn]
+    newest = kept[-1] if kept else None  # the reading shown: a withdrawn visit's region is no reading
+    latest = newest or (regions[-1] if regions else None)
+    reference = views.reference_region(session, latest.controller.name if latest else DEFAULT_CONTROLLER)
     shown = regions + ([reference] if reference else [])
     omega = views.omega_of(shown[0]) if shown else OMEGA_WITHOUT_REGIONS
     summaries = {r.id: views.region_summary(session, r) for r in regions}
-    norms = summaries[regions[-1].id].norms if regions else None
+    norms = summaries[newest.id].norms if newest else None
     figure = figures.regions_figure(regions, reference, omega, f"{subject.label}: balance regions", margins, norms)
     public = SubjectPublic.model_validate(subject)
     return {
@@ -257,22 +268,47 @@ def _subject_context(session: Session, clinic: Clinic, subject_id: int, margins:
         "adaptive_ranges": ADAPTIVE_RANGES,
         "plot": figure_div(figure, "region-plot"),
         "regions": [views.summary(r) for r in regions],
+        "newest": views.summary(newest) if newest else None,
         "summaries": summaries,
         "reference_id": reference.id if reference else None,
-        # The newest region first: the margin form's default.
-        "query_region_ids": [r.id for r in reversed(regions)] + ([reference.id] if reference else []),
-        "jobs": session.scalars(clinic_jobs(clinic.id, ACTIVE_JOB_STATUSES, subject.id)).all(),
-        "controllers": list(dict.fromkeys(c.name for c in all_controllers(session, clinic.id))),
+        "withdrawn_regions": withdrawn,
+        # The newest kept region first: the margin form's default, and the compare form's with the next.
+        "query_region_ids": region_choices(list(reversed(regions)), reference.id if reference else None),
+        "jobs": [job_view(j) for j in session.scalars(clinic_jobs(clinic.id, ACTIVE_JOB_STATUSES, subject.id))],
+        "controllers": (controllers := list(dict.fromkeys(c.name for c in all_controllers(session, clinic.id)))),
         "default_controller": subject_default(session),  # preselected in the region form
         "subject_controller": SUBJECT_CONTROLLER,
         "trials": TRIALS_INPUT,
         "sensible_minimum": SENSIBLE_MINIMUM,
         "controller_notes": CONTROLLER_NOTES,
+        "short_choices": _short_choices(controllers),
         "active_visits": [(p.version, p.visit_date) for p in subject.profiles if p.withdrawn_at is None],
         "coarse": {r.id: _coarse(r) for r in regions},
         "pending_references": _pending_references(session, regions),
         "states": _state_rows(margins) if margins else [],
     }
+
+
+def _short_choices(controllers: list[str]) -> dict[str, dict[str, tuple[str, str]]]:
+    """The region form's selects at phone width, where a native select shows only the start of a long option:
+    per select, option value -> (its short label, the rest, written under the select when it is chosen)."""
+    return {"controller": {n: (n, CONTROLLER_NOTES.get(n, "")) for n in controllers}, "strategy": STRATEGY_SHORT}
+
+
+def of_withdrawn_visit(region: Any) -> bool:
+    """The region was computed with the profile of a visit that has since been withdrawn."""
+    return region.profile is not None and region.profile.withdrawn_at is not None
+
+
+def region_choices(newest_first: list, reference_id: int | None) -> list[int]:
+    """The ids the compare and margin forms offer, in the order their defaults are taken from (the first,
+    and the second for the compare form's b): the kept visits' regions newest first, the healthy reference,
+    then the withdrawn visits' regions newest first. A withdrawn visit is out of the comparisons, so it is
+    never preselected while two others exist; it stays in the list, marked, for a clinician who picks it to
+    see what was withdrawn (a visit entered twice against the one kept, say)."""
+    kept = [r.id for r in newest_first if not of_withdrawn_visit(r)]
+    withdrawn = [r.id for r in newest_first if of_withdrawn_visit(r)]
+    return kept + ([reference_id] if reference_id is not None else []) + withdrawn
 
 
 def _state_rows(margins: dict) -> list[dict]:
@@ -418,8 +454,21 @@ def _pending_references(session: Session, regions: list) -> dict[int, dict]:
     for region in regions:
         job = views.pending_matched_reference(session, region)
         if job is not None:
-            out[region.id] = {"id": job.id, "status": job.status, "progress": job.progress, "eta_s": job.eta_s}
+            out[region.id] = job_view(job) | {"eta_s": job.eta_s}
     return out
+
+
+@router.get("/jobs/{job_id}/status")
+def job_status(job_id: IdPath, db: DbDep, clinic: LoggedInClinicDep) -> Response:
+    """What a job's progress bar polls: its status, progress and the line the page shows, as JSON."""
+    if clinic is None:
+        return Response(status_code=401)
+    try:
+        with db.read() as session:
+            body = job_view(own_job(session, clinic.id, job_id))
+    except NotFoundError:
+        return Response(status_code=404)
+    return Response(json.dumps(body), media_type="application/json")
 
 
 @router.get("/subjects/{subject_id}/reading-status")
@@ -429,7 +478,8 @@ def reading_status(subject_id: IdPath, db: DbDep, clinic: LoggedInClinicDep) -> 
         return Response(status_code=401)
     with db.read() as session:
         subject = own_subject(session, clinic.id, subject_id)
-        regions = list(session.scalars(views.clinic_regions(clinic.id, subject.id).limit(1)))
+        kept = views.clinic_regions(clinic.id, subject.id).outerjoin(Profile, Region.profile_id == Profile.id)
+        regions = list(session.scalars(kept.where(Profile.withdrawn_at.is_(None)).limit(1)))  # the reading shown
         active = session.scalars(clinic_jobs(clinic.id, ACTIVE_JOB_STATUSES, subject.id)).all()
         body: dict[str, Any] = {"region_id": None, "status": "none", "reference_job": None}
         body["active_jobs"] = [job.id for job in active]
@@ -450,6 +500,9 @@ def _field_error(err: dict) -> str:
 
 @router.get("/compare", response_class=HTMLResponse)
 def compare_page(request: Request, db: DbDep, clinic: LoggedInClinicDep, a: IdQuery, b: IdQuery) -> Response:
+    """Any two regions the clinic sees. A withdrawn visit's region is compared when a clinician picks it (the
+    forms never preselect it, region_choices): withdrawn means out of the readings, not erased, and checking
+    what was withdrawn against what was kept is a reason to open it. The page then says it is withdrawn."""
     if clinic is None:
         return to_login()
     try:
@@ -459,10 +512,30 @@ def compare_page(request: Request, db: DbDep, clinic: LoggedInClinicDep, a: IdQu
             figure = figures.regions_figure(pair, None, views.omega_of(pair[0]), f"Region #{a} and #{b}")
             plot = figure_div(figure, "compare-plot")
             details = [_region_words(session, region) for region in pair]
+            notes = [_withdrawn_note(region) for region in pair if of_withdrawn_visit(region)]
     except NotFoundError as e:
         return not_found_page(request, e)
     words = _comparison_words(comparison, a, b)
-    return render(request, "compare.html", a=a, b=b, comparison=comparison, plot=plot, details=details, words=words)
+    return render(
+        request,
+        "compare.html",
+        a=a,
+        b=b,
+        comparison=comparison,
+        plot=plot,
+        details=details,
+        words=words,
+        withdrawn_notes=notes,
+    )
+
+
+def _withdrawn_note(region: Any) -> str:
+    profile = region.profile
+    reason = f" ({profile.withdrawn_reason})" if profile.withdrawn_reason else ""
+    return (
+        f"Region #{region.id} is of visit v{profile.version}, withdrawn{reason}: kept for the record, out of the "
+        "timeline and the readings; it is compared here because it was chosen."
+    )
 
 
 POLYGON_NAMES = {"pbr": "recoverable without a step (PBR; the adaptive region for an adaptive search)", "br": "BR"}
@@ -519,6 +592,8 @@ def _region_words(session: Session, region: Any) -> dict[str, Any]:
     if summary is not None and summary.text:
         rows.append(("reading", f"{summary.reading}: {summary.area_pct_of_reference:.0f}% of the healthy reference"))
     label = "healthy reference" if region.is_reference else f"visit v{region.profile.version}" if region.profile else ""
+    if of_withdrawn_visit(region):
+        label += ", withdrawn"
     return {"id": region.id, "label": label, "controller": region.controller.name, "rows": rows}
 
 

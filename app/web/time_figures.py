@@ -52,39 +52,42 @@ def margins_over_time_figure(detail: dict, title: str) -> go.Figure:
     return fig
 
 
+TIMELINE_SERIES = (
+    ("area_pct", "PBR area (% of healthy)", "navy", "circle", 13, "top center", "%{y:.0f}%"),
+    ("forward_cm", "reach forward (cm)", "seagreen", "triangle-up", 10, "middle right", "%{y:.1f} cm"),
+    ("backward_cm", "reach backward (cm)", "crimson", "triangle-down", 10, "middle left", "%{y:.1f} cm"),
+)
+"""(point key, name, colour, marker, marker size, where its value is written, how) of each series over visits.
+The two axes are scaled apart, so a point of one series can land exactly on another's (81% of healthy under a
+reach of 4.8 cm): each has its own marker shape, the area's drawn larger beneath, and its value written on a
+side of its own."""
+
+
 def timeline_figure(points: list[dict], title: str) -> go.Figure:
     """PBR area as % of the matched healthy reference (left axis) and the zero-velocity reach forward and
-    backward in cm (right axis), one point per visit (its newest region)."""
+    backward in cm (right axis), one point per visit (its newest region), each point labelled with its value."""
     fig = make_subplots(specs=[[{"secondary_y": True}]])
     dates = [p["date"] for p in points]
     labels = [f"v{p['version']}, region #{p['region_id']}: {p['reading']}" for p in points]
-    fig.add_trace(
-        go.Scatter(
-            x=dates,
-            y=[p["area_pct"] for p in points],
-            mode="lines+markers",
-            name="PBR area (% of healthy)",
-            text=labels,
-            line={"color": "navy"},
-            hovertemplate="%{x}<br>%{text}<br>area %{y:.0f}% of healthy<extra></extra>",
-        ),
-        secondary_y=False,
-    )
-    for key, name, colour in (
-        ("forward_cm", "reach forward (cm)", "seagreen"),
-        ("backward_cm", "reach backward (cm)", "crimson"),
-    ):
+    for key, name, colour, symbol, size, position, value in TIMELINE_SERIES:
+        area = key == "area_pct"
+        shown = "area %{y:.0f}% of healthy" if area else name + " %{y:.1f}"
         fig.add_trace(
             go.Scatter(
                 x=dates,
                 y=[p[key] for p in points],
-                mode="lines+markers",
+                mode="lines+markers+text",
                 name=name,
                 text=labels,
-                line={"color": colour, "dash": "dash"},
-                hovertemplate="%{x}<br>%{text}<br>" + name + " %{y:.1f}<extra></extra>",
+                texttemplate=value,
+                textposition=position,
+                textfont={"color": colour, "size": 11},
+                marker={"symbol": symbol, "size": size, "color": colour, "line": {"color": "white", "width": 1}},
+                line={"color": colour} if area else {"color": colour, "dash": "dash"},
+                hovertemplate="%{x}<br>%{text}<br>" + shown + "<extra></extra>",
+                cliponaxis=False,
             ),
-            secondary_y=True,
+            secondary_y=not area,
         )
     fig.update_yaxes(
         title_text="PBR area, % of the healthy reference", rangemode="tozero", tickformat=".0f", secondary_y=False

@@ -23,7 +23,7 @@ from app.services.audit import Actor
 from app.services.report_pdf import report_pdf
 from app.services.subjects import own_subject
 from app.web import figures, profile_form, subject_form, time_figures
-from app.web.pages import actor_of, done, not_found_page, render, to_login
+from app.web.pages import actor_of, done, not_found_page, of_withdrawn_visit, region_choices, render, to_login
 from engine.pages.document import figure_div
 from engine.sim.profiles import MuscleProfile
 
@@ -41,13 +41,15 @@ def visits_page(request: Request, subject_id: int, db: DbDep, clinic: LoggedInCl
             points = visit_data.timeline(visits)
             rows = [_visit_row(v, visit_data.change(visit_data.previous_visit(visits, v), v)) for v in visits]
             newest_first = [r for v in reversed(visits) for r in reversed(v.regions)]
-            region_ids = [r.id for r in newest_first]
-            reference = views.reference_region(session, newest_first[0].controller.name) if newest_first else None
+            withdrawn = {r.id: r.profile.version for r in newest_first if of_withdrawn_visit(r)}
+            kept = [r for r in newest_first if r.id not in withdrawn] or newest_first
+            reference = views.reference_region(session, kept[0].controller.name) if kept else None
+            reference_id = reference.id if reference is not None else None
+            choices = region_choices(newest_first, reference_id)
             public = SubjectPublic.model_validate(subject)
     except NotFoundError as e:
         return not_found_page(request, e)
     plot = time_figures.timeline_figure(points, f"{public.label}: figures over visits") if points else None
-    reference_id = reference.id if reference is not None else None
     return render(
         request,
         "visits.html",
@@ -55,8 +57,9 @@ def visits_page(request: Request, subject_id: int, db: DbDep, clinic: LoggedInCl
         visits=list(reversed(rows)),
         timeline=figure_div(plot, "timeline-plot") if plot else "",
         points=points,
-        query_region_ids=region_ids + ([reference_id] if reference_id else []),
+        query_region_ids=choices,
         reference_id=reference_id,
+        withdrawn_regions=withdrawn,
     )
 
 

@@ -78,7 +78,13 @@ def visit_fhir(
     gender), an Observation per figure (PBR area in m*m/s and % of the matched reference, zero-velocity reaches in
     cm, each recording's time inside, minimum margin and first exit, height and mass), a DiagnosticReport whose
     conclusion is the reading and whose presentedForm is the report's PDF, and a Provenance per change of the
-    visit's record history. Withdrawn recordings are left out; a withdrawn visit's report is 'amended'."""
+    visit's record history. Withdrawn recordings are left out; a withdrawn visit's report is 'amended'.
+
+    Where the region is read against the model-based norms of the subject's age and sex band, the PBR area and
+    reach Observations carry that reading: the figure's percentile in the band as a component (code
+    norm-percentile, in %), the band's 5th to 95th percentile as the referenceRange (in the figure's unit, with
+    the band's ages and sex), and an interpretation ("L" below the 5th percentile, text otherwise); the
+    conclusion then names the band and its reading as well."""
     filing = report_data.Filing.of(clinic.name, settings, caller.email)
     with db.read() as session:
         subject = own_subject(session, clinic.id, subject_id)

@@ -76,25 +76,28 @@ def test_percentiles_of_the_band_and_a_change_inside_the_search_spread(tmp_path)
         row = session.get(Subject, sid)
         clinic_id, profile_id = row.clinic_id, row.current_profile.id
     square = square_geojson(-0.03, 0.12, -0.3, 0.3)
-    ids = []
-    for area, reach, search in (
-        (0.13, 0.55, AdaptiveConfig(rays=8)),
-        (0.13, 0.55, AdaptiveConfig()),
-        (0.125, 0.56, AdaptiveConfig()),
-    ):
-        ids.append(
-            insert_region(
-                db,
-                SUBJECT_CONTROLLER,
-                clinic_id=clinic_id,
-                subject_id=sid,
-                profile_id=profile_id,
-                strategy="adaptive",
-                polygons={"adaptive": square, "br": square},
-                figures=region_figures(area, reach, 0.01, search),
-                provenance=provenance,
-            )
+
+    def add_region(figures: dict, region_provenance: dict) -> int:
+        return insert_region(
+            db,
+            SUBJECT_CONTROLLER,
+            clinic_id=clinic_id,
+            subject_id=sid,
+            profile_id=profile_id,
+            strategy="adaptive",
+            polygons={"adaptive": square, "br": square},
+            figures=figures,
+            provenance=region_provenance,
         )
+
+    ids = [
+        add_region(region_figures(area, reach, 0.01, search), provenance)
+        for area, reach, search in (
+            (0.13, 0.55, AdaptiveConfig(rays=8)),
+            (0.13, 0.55, AdaptiveConfig()),
+            (0.125, 0.56, AdaptiveConfig()),
+        )
+    ]
     norms = client.get(f"/api/v1/regions/{ids[1]}", headers=headers).json()["summary"]["norms"]
     assert norms["available"] and norms["band"] == "20-39" and norms["n"] == 4 and norms["age"] == 30
     assert norms["figures"]["area"]["percentile"] == 50.0  # two of four below 0.13
@@ -121,16 +124,9 @@ def test_percentiles_of_the_band_and_a_change_inside_the_search_spread(tmp_path)
     compare = client.get(f"/compare?a={ids[1]}&b={ids[2]}").text
     assert "Area: 0.13 → 0.125 m·m/s, change -0.005" in compare and "no detectable change" in compare
 
-    newer_model = insert_region(
-        db,
-        SUBJECT_CONTROLLER,
-        clinic_id=clinic_id,
-        subject_id=sid,
-        profile_id=profile_id,
-        strategy="adaptive",
-        polygons={"adaptive": square, "br": square},
-        figures=region_figures(0.13, 0.55, 0.01, AdaptiveConfig()),
-        provenance=provenance | {"human_model_version": 2},  # the table records none: version 1
+    # the table records no version: 1
+    newer_model = add_region(
+        region_figures(0.13, 0.55, 0.01, AdaptiveConfig()), provenance | {"human_model_version": 2}
     )
     stale = client.get(f"/api/v1/regions/{newer_model}", headers=headers).json()["summary"]["norms"]
     assert not stale["available"] and "version 1 of the human model and this region on version 2" in stale["note"]
